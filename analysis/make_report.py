@@ -8,7 +8,7 @@ Usage::
 Same as ``softarm analyze`` (it calls :func:`softarm_fmu.analysis.cli.analyze`): builds the
 FMI 2.0 SoftArm FMU if it is missing or stale, linearises it at the default start
 configuration, analyses the loops with the controller's default gains
-(:mod:`softarm_fmu.gains`, overridable with ``--param``), co-simulates the validation runs
+(:mod:`softarm_fmu.controller.gains`, overridable with ``--param``), co-simulates the validation runs
 and writes ``report.json``, ``report.md`` and the figures (default ``out/analysis``).
 """
 from __future__ import annotations

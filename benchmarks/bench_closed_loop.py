@@ -7,7 +7,7 @@ Run on demand (not a test)::
 What it measures, each repeated ``--repeat`` times in this one process pinned to
 one CPU (``os.sched_setaffinity``, where available):
 
-1. **closed loop** — :func:`softarm_fmu.runner.execute`: FMU instantiation,
+1. **closed loop** — :func:`softarm_fmu.sim.run.execute`: FMU instantiation,
    initialisation, the loop (read ``q``, ``x_tip``, ``J``, ``kappa``, ``length``,
    ``body`` in one FMI call; ``Controller.step``; write ``q_cmd``; ``doStep``;
    record) and termination.  ``steps / wall_time_s``, where ``wall_time_s`` runs
@@ -62,12 +62,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
 
-    from softarm_fmu.build import build_fmu
-    from softarm_fmu.cosim import simulate
-    from softarm_fmu.fmu_io import load_fmu
-    from softarm_fmu.gains import Gains
-    from softarm_fmu.runner import _default_controller_factory, execute
-    from softarm_fmu.scenario import load_scenario
+    from softarm_fmu.fmu.build import build_fmu
+    from softarm_fmu.sim.cosim import simulate
+    from softarm_fmu.fmi.io import load_fmu
+    from softarm_fmu.controller.gains import Gains
+    from softarm_fmu.sim.run import _default_controller_factory, execute
+    from softarm_fmu.world.scenario import load_scenario
 
     pin = _pin_one_core()
     fmu = load_fmu(build_fmu(args.fmi))

@@ -17,8 +17,8 @@ __all__ = ["build_fmu", "__version__"]
 def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None) -> Path:
     """Build (or reuse, if up to date) the SoftArm FMU.
 
-    See :func:`softarm_fmu.build.build_fmu`.
+    See :func:`softarm_fmu.fmu.build.build_fmu`.
     """
-    from .build import build_fmu as _build
+    from .fmu.build import build_fmu as _build
 
     return _build(fmi_version, out_dir)

@@ -40,11 +40,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--fmi", choices=["2", "3", "all"], default="all", help="FMI version (default: all)")
     p.add_argument("--out", default=None, help="output folder (default: build/fmu)")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    p.set_defaults(func=_lazy("softarm_fmu.build:cli_build"))
+    p.set_defaults(func=_lazy("softarm_fmu.fmu.build:cli_build"))
 
     p = sub.add_parser("validate", help="check FMUs with fmpy validate, fmutool -check and libcosimpy")
     p.add_argument("fmus", nargs="*", help="FMU files (default: build both SoftArm FMUs)")
-    p.set_defaults(func=_lazy("softarm_fmu.validate:cli_validate"))
+    p.set_defaults(func=_lazy("softarm_fmu.fmu.validate:cli_validate"))
 
     p = sub.add_parser("run", help="co-simulate a navigation scenario with the plant FMU")
     p.add_argument("scenario", help="built-in scenario name (fig5, fig6, fig7) or a TOML path")
@@ -55,11 +55,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--fmu", default=None, help="use this FMU (same interface) instead of the built one")
     p.add_argument("--out", default=None, help="output folder (default: out/run/SCENARIO-CONTROLLER)")
     p.add_argument("--no-plots", action="store_true", help="skip the pictures")
-    p.set_defaults(func=_lazy("softarm_fmu.runner:cli_run"))
+    p.set_defaults(func=_lazy("softarm_fmu.sim.run:cli_run"))
 
     p = sub.add_parser("demo", help="the main job: build, validate and co-simulate the demo scenarios")
     p.add_argument("--out", default=None, help="output folder (default: out/demo)")
-    p.set_defaults(func=_lazy("softarm_fmu.runner:cli_demo"))
+    p.set_defaults(func=_lazy("softarm_fmu.sim.run:cli_demo"))
 
     p = sub.add_parser("bench", help="randomised environments, both controllers, success rates")
     p.add_argument("--seeds", type=int, default=100, help="number of environments (default 100)")
@@ -69,7 +69,7 @@ def parser() -> argparse.ArgumentParser:
                    help="environment distribution (default paper; clutter: the first generator)")
     _add_params(p)
     p.add_argument("--out", default=None, help="output folder (default: out/bench)")
-    p.set_defaults(func=_lazy("softarm_fmu.bench:cli_bench"))
+    p.set_defaults(func=_lazy("softarm_fmu.evaluation.bench:cli_bench"))
 
     p = sub.add_parser("analyze", help="stability and margins of the PD-stop and null-space loops")
     _add_params(p)

@@ -3,7 +3,7 @@
 This table is the single source of truth for the FMU's interface.  Both
 ``modelDescription.xml`` files (FMI 2.0 and FMI 3.0), the C value-reference
 header ``fmu_src/SoftArm/vr.h`` and the variable table in ``README.md`` are
-generated from it (see :mod:`softarm_fmu.codegen`); a test fails when the
+generated from it (see :mod:`softarm_fmu.fmu.codegen`); a test fails when the
 committed generated files drift from it.
 
 Value references

@@ -1,7 +1,7 @@
 """Shared pytest fixtures.
 
 ``fmu_paths`` builds both SoftArm FMUs once per test session with
-:func:`softarm_fmu.build.build_fmu` (incremental: an up-to-date FMU in the
+:func:`softarm_fmu.fmu.build.build_fmu` (incremental: an up-to-date FMU in the
 output folder is reused) and returns ``{2: Path, 3: Path}``.  The output
 folder is ``build/fmu`` of the checkout, or ``$SOFTARM_TEST_FMU_DIR`` if set.
 """
@@ -16,7 +16,7 @@ import pytest
 @pytest.fixture(scope="session")
 def fmu_paths() -> dict[int, Path]:
     """Paths of the FMI 2.0 and FMI 3.0 SoftArm FMUs, built once per session."""
-    from softarm_fmu.build import build_fmu
+    from softarm_fmu.fmu.build import build_fmu
 
     out = os.environ.get("SOFTARM_TEST_FMU_DIR") or None
     return {v: build_fmu(v, out) for v in (2, 3)}

@@ -15,7 +15,7 @@ from softarm_fmu.analysis.loops import closed_loop_matrix, pd_loop_axis
 from softarm_fmu.analysis.margins import critical_gain, siso_margins
 from softarm_fmu.analysis.operating import loop_model, operating_point_at
 from softarm_fmu.cli import main
-from softarm_fmu.gains import Gains
+from softarm_fmu.controller.gains import Gains
 from softarm_fmu.variables import Q_START_DEFAULT, TAU_DEFAULT
 
 KEYS = ("gains", "dt", "tau", "delay_samples", "gm", "gm_db", "pm_deg", "delay_margin_s", "disk_margin",

@@ -1,6 +1,6 @@
 """The controller's default gains meet the margins with the FMU's default actuators (issue 4, point 1).
 
-The gains are read from :mod:`softarm_fmu.gains` (what the controller uses), the plant is
+The gains are read from :mod:`softarm_fmu.controller.gains` (what the controller uses), the plant is
 linearised from the FMU.  Requirement: stable, GM >= 6 dB, PM >= 45 deg, delay margin >= 2
 samples, for the PD stop and the null space, at the default start configuration and at
 bent and random configurations; and how the margins fall as the time constants grow.
@@ -17,7 +17,7 @@ from softarm_fmu.analysis.loops import closed_loop_matrix, null_loop, null_loop_
 from softarm_fmu.analysis.margins import critical_gain, mimo_margins, siso_margins
 from softarm_fmu.analysis.operating import loop_model, operating_point_at
 from softarm_fmu.analysis.report import configuration_sweep, loop_margins, tau_sweep, tau_tolerance
-from softarm_fmu.gains import Gains
+from softarm_fmu.controller.gains import Gains
 from softarm_fmu.variables import Q_START_DEFAULT, TAU_DEFAULT
 
 REQ = dict(gm_db=6.0, pm_deg=45.0, delay_samples=2.0)

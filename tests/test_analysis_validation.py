@@ -1,6 +1,6 @@
 """The analysis predicts the co-simulation (issue 4, point 2) and the delays it assumes.
 
-Co-simulations run the FMU through the project's master (softarm_fmu.cosim.simulate).
+Co-simulations run the FMU through the project's master (softarm_fmu.sim.cosim.simulate).
 
 * Small steps: overshoot and 2 % settling time of the co-simulated response within 10 % of
   the prediction, for the controller's defaults (at the default start) and for underdamped
@@ -26,8 +26,8 @@ from softarm_fmu.analysis.margins import critical_gain
 from softarm_fmu.analysis.operating import loop_model, make_controller, operating_point_at, plant_info
 from softarm_fmu.analysis.report import measure_delays
 from softarm_fmu.analysis.validation import ContractController, critical_gain_cosim, null_step, pd_step
-from softarm_fmu.cosim import simulate
-from softarm_fmu.gains import Gains
+from softarm_fmu.sim.cosim import simulate
+from softarm_fmu.controller.gains import Gains
 from softarm_fmu.variables import Q_START_DEFAULT
 
 BENT = np.array([0.05, -0.03, 0.5, 1.5, 4.0, 1.6e5])
@@ -103,7 +103,7 @@ def test_delays_measured_in_cosimulation_and_on_the_controller(nominal) -> None:
 
 
 def load(f):
-    from softarm_fmu.fmu_io import load_fmu
+    from softarm_fmu.fmi.io import load_fmu
 
     return load_fmu(f)
 
@@ -111,7 +111,7 @@ def load(f):
 @pytest.mark.parametrize("q0", [Q_START_DEFAULT, tuple(BENT)])
 def test_contract_loop_reproduces_the_project_controller(fmu_paths, q0) -> None:
     """Same start, same goal (inside r_gl), the project's targets: identical set-points."""
-    from softarm_fmu.redundancy import TargetState, target_bounds, targets
+    from softarm_fmu.controller.redundancy import TargetState, target_bounds, targets
 
     f = fmu_paths[2]
     g = Gains()

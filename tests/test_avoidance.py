@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from softarm_fmu import avoidance as A
+from softarm_fmu.controller import avoidance as A
 
 RNG = np.random.default_rng(3)
 C, R_L, DT = 1.5, 0.04, 0.02
@@ -256,10 +256,10 @@ def _pass_sphere(radius, kind="mfi", steps=900):
 
     Returns the smallest distance of the tip point from the sphere's surface.
     """
-    from softarm_fmu.gains import Gains
-    from softarm_fmu.navigation import go_to_goal_force
-    from softarm_fmu.obstacles import Sphere
-    from softarm_fmu.sensor import Sensor
+    from softarm_fmu.controller.gains import Gains
+    from softarm_fmu.controller.navigation import go_to_goal_force
+    from softarm_fmu.world.obstacles import Sphere
+    from softarm_fmu.controller.sensor import Sensor
 
     g = Gains()
     nav = dict(K_omega=g.K_omega, K_v=g.K_v, v_d=g.v_d, r_gl=g.r_gl, K_P=g.K_P, K_D=g.K_D, r_ref=g.r_ref)

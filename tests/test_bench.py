@@ -1,4 +1,4 @@
-"""``softarm bench`` and :mod:`softarm_fmu.environments`: reproducible random environments of both distributions, failure causes, summaries, workers."""
+"""``softarm bench`` and :mod:`softarm_fmu.evaluation.environments`: reproducible random environments of both distributions, failure causes, summaries, workers."""
 from __future__ import annotations
 
 import csv
@@ -10,11 +10,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from softarm_fmu import bench, environments
+from softarm_fmu.evaluation import bench, environments
 from softarm_fmu.errors import ParameterError
-from softarm_fmu.metrics import wilson_interval
-from softarm_fmu.obstacles import Rectangle, Sphere, min_signed_distance
-from softarm_fmu.scenario import parse_scenario
+from softarm_fmu.evaluation.metrics import wilson_interval
+from softarm_fmu.world.obstacles import Rectangle, Sphere, min_signed_distance
+from softarm_fmu.world.scenario import parse_scenario
 from softarm_fmu.variables import Q_START_DEFAULT, TABLE1
 
 R = TABLE1["r"]

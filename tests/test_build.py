@@ -1,4 +1,4 @@
-"""Building and packaging the SoftArm FMU (softarm_fmu.build).
+"""Building and packaging the SoftArm FMU (softarm_fmu.fmu.build).
 
 Both FMUs build and hold exactly the files an importer and a rebuilding tool need; the
 build is incremental (no recompilation when nothing changed, a rebuild when a source
@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
-from softarm_fmu import build, codegen, model_description as md
+from softarm_fmu.fmu import build, codegen, model_description as md
 from softarm_fmu.errors import BuildError
-from softarm_fmu.paths import fmu_src_dir
-from softarm_fmu.validate import fmutool_command
+from softarm_fmu.resources import fmu_src_dir
+from softarm_fmu.fmu.validate import fmutool_command
 
 #: A set-point step inside every actuator range (base moves, tendon 1 pulls, pressure rises).
 Q_CMD = [0.05, -0.03, 2.0, 0.5, 0.1, 1.5e5]

@@ -1,7 +1,7 @@
 """Generated files agree with the single variable table (softarm_fmu/variables.py).
 
-* the committed ``fmu_src/SoftArm/vr.h`` is what :mod:`softarm_fmu.codegen` generates;
-* the README variable table is what :mod:`softarm_fmu.readme_table` generates, and that
+* the committed ``fmu_src/SoftArm/vr.h`` is what :mod:`softarm_fmu.fmu.codegen` generates;
+* the README variable table is what :mod:`softarm_fmu.fmu.readme_table` generates, and that
   table says what ``variables.py`` says;
 * every name, value reference, causality, variability, unit and start value in both
   ``modelDescription.xml`` files (read back with fmpy's parser, from the built FMUs)
@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 from fmpy.model_description import read_model_description
 
-from softarm_fmu import codegen, model_description as md, readme_table
-from softarm_fmu.paths import fmu_src_dir, project_root
+from softarm_fmu.fmu import codegen, model_description as md, readme_table
+from softarm_fmu.resources import fmu_src_dir, project_root
 from softarm_fmu.variables import N_BOOLEAN, N_FLOAT64, VARIABLES, VR_TIME, by_name
 
 ROOT = project_root()
@@ -100,7 +100,7 @@ def test_readme_table_generator_says_what_the_table_says():
 def test_readme_holds_the_generated_table():
     readme = (ROOT / "README.md").read_text()
     assert readme_table.table_in(readme) == readme_table.variables_table(), (
-        "README.md's variable table is stale: run python -m softarm_fmu.readme_table")
+        "README.md's variable table is stale: run python -m softarm_fmu.fmu.readme_table")
 
 
 def test_replace_table_is_idempotent_and_keeps_the_rest():

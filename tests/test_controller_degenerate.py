@@ -18,14 +18,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from softarm_fmu.controller import WINDUP_MARGIN, Controller, PlantInfo
+from softarm_fmu.controller.core import WINDUP_MARGIN, Controller, PlantInfo
 from softarm_fmu.errors import ParameterError
-from softarm_fmu.gains import Gains
-from softarm_fmu.navigation import geometric_force, speed_force
-from softarm_fmu.obstacles import Rectangle, Sphere
-from softarm_fmu.redundancy import target_bounds, targets
-from softarm_fmu.scenario import Goal, Scenario
-from softarm_fmu.sensor import Sensor
+from softarm_fmu.controller.gains import Gains
+from softarm_fmu.controller.navigation import geometric_force, speed_force
+from softarm_fmu.world.obstacles import Rectangle, Sphere
+from softarm_fmu.controller.redundancy import target_bounds, targets
+from softarm_fmu.world.scenario import Goal, Scenario
+from softarm_fmu.controller.sensor import Sensor
 from softarm_fmu.variables import Q_START_DEFAULT
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -184,7 +184,7 @@ def test_efp_kind_uses_the_repulsive_field():
 
 # ----------------------------------------------------------- closed loop (FMU)
 def _run(fmu_paths, scenario, kind="mfi", params=None, ideal=False, fmi=2):
-    from softarm_fmu.runner import execute
+    from softarm_fmu.sim.run import execute
 
     return execute(scenario, kind, fmi, params or [], ideal, fmu=fmu_paths[fmi]).metrics
 
@@ -272,7 +272,7 @@ SEED11 = Scenario(
 
 
 def _seed11(fmu_paths, kind, radius):
-    from softarm_fmu.runner import execute
+    from softarm_fmu.sim.run import execute
 
     def make(p):
         info = PlantInfo(r=p.r, E=p.E, p0=p.p0, l0=p.l0, q_min=np.array(p.q_min), q_max=np.array(p.q_max))
@@ -325,7 +325,7 @@ SEED22 = Scenario(
 
 
 def _seed22(fmu_paths):
-    from softarm_fmu.runner import execute
+    from softarm_fmu.sim.run import execute
 
     o = execute(SEED22, "mfi", 2, None, False, fmu=fmu_paths[2])
     body = np.asarray(o.result.rec.body)
@@ -334,7 +334,7 @@ def _seed22(fmu_paths):
 
 
 def test_the_tendons_shorten_the_arm_below_the_length_floor_under_a_plate(fmu_paths, monkeypatch):
-    import softarm_fmu.redundancy as Rd
+    import softarm_fmu.controller.redundancy as Rd
 
     m, body = _seed22(fmu_paths)
     assert m["goals_reached"] == 1 and not m["collision"] and body > 0.0

@@ -1,4 +1,4 @@
-"""The co-simulation master (softarm_fmu.cosim) with the SoftArm FMUs.
+"""The co-simulation master (softarm_fmu.sim.cosim) with the SoftArm FMUs.
 
 A tiny stand-in controller (resolved-rate control of the tip with a scaled
 pseudo-inverse) keeps these tests independent of the navigation controller;
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from softarm_fmu.cosim import CosimResult, simulate
+from softarm_fmu.sim.cosim import CosimResult, simulate
 from softarm_fmu.errors import FMUError
 from softarm_fmu.variables import Q_START_DEFAULT
 
@@ -128,8 +128,8 @@ def test_controller_exception_keeps_the_recording(fmu_paths) -> None:
 
 
 def test_real_controller_through_fmi2_and_fmi3_gives_the_same_trajectory(fmu_paths) -> None:
-    from softarm_fmu.runner import execute
-    from softarm_fmu.scenario import load_scenario
+    from softarm_fmu.sim.run import execute
+    from softarm_fmu.world.scenario import load_scenario
 
     sc = dataclasses.replace(load_scenario("fig5"), duration=3.0)
     a = execute(sc, "mfi", fmu=fmu_paths[2], stop_when_done=False)

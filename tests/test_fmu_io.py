@@ -1,4 +1,4 @@
-"""The fast FMU wrapper (softarm_fmu.fmu_io) against fmpy's own high-level calls."""
+"""The fast FMU wrapper (softarm_fmu.fmi.io) against fmpy's own high-level calls."""
 from __future__ import annotations
 
 import math
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from softarm_fmu.errors import FMUError, ParameterError
-from softarm_fmu.fmu_io import load_fmu, parse_element_name
+from softarm_fmu.fmi.io import load_fmu, parse_element_name
 from softarm_fmu.variables import Q_START_DEFAULT, VARIABLES
 
 OUTPUTS = ["q", "x_tip", "J", "kappa", "length", "body"]
@@ -189,7 +189,7 @@ def test_error_status_raises_fmu_error_with_the_fmus_log(fmu_paths, version: int
 
 def test_a_copy_with_other_variable_names_is_read_by_name(fmu_paths, tmp_path: Path) -> None:
     """Value references come from the model description, not from our table."""
-    from softarm_fmu.cosim import check_interface
+    from softarm_fmu.sim.cosim import check_interface
 
     src = fmu_paths[2]
     dst = tmp_path / "renamed.fmu"

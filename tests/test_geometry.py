@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from softarm_fmu import geometry as G
+from softarm_fmu.controller import geometry as G
 
 RNG = np.random.default_rng(20240607)
 

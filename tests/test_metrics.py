@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from softarm_fmu import metrics as M
+from softarm_fmu.evaluation import metrics as M
 
 
 # ----------------------------------------------------------------------------- jerk

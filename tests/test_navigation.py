@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from softarm_fmu.gains import Gains
-from softarm_fmu.navigation import (geometric_force, go_to_goal_force, pd_stop_force,
+from softarm_fmu.controller.gains import Gains
+from softarm_fmu.controller.navigation import (geometric_force, go_to_goal_force, pd_stop_force,
                                     speed_force)
 
 RNG = np.random.default_rng(11)

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from softarm_fmu.errors import ParameterError
-from softarm_fmu.obstacles import Box, Rectangle, Sphere, min_signed_distance
-from softarm_fmu.sensor import Sensor
+from softarm_fmu.world.obstacles import Box, Rectangle, Sphere, min_signed_distance
+from softarm_fmu.controller.sensor import Sensor
 
 RNG = np.random.default_rng(7)
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from softarm_fmu import redundancy as Rd
+from softarm_fmu.controller import redundancy as Rd
 from softarm_fmu.variables import Q_MAX_DEFAULT, Q_MIN_DEFAULT, TABLE1
 
 sys.path.insert(0, str(Path(__file__).parent))

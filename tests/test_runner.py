@@ -1,4 +1,4 @@
-"""``softarm run`` and :func:`softarm_fmu.runner.run_scenario`: parameters, outputs, --fmu, errors."""
+"""``softarm run`` and :func:`softarm_fmu.sim.run.run_scenario`: parameters, outputs, --fmu, errors."""
 from __future__ import annotations
 
 import csv
@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from softarm_fmu import runner
+from softarm_fmu.sim import run as runner
 from softarm_fmu.cli import main
 from softarm_fmu.errors import FMUError, ParameterError
-from softarm_fmu.metrics import METRIC_KEYS
+from softarm_fmu.evaluation.metrics import METRIC_KEYS
 
 TINY = """
 name = "tiny"

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from softarm_fmu.errors import ParameterError, ScenarioError
-from softarm_fmu.gains import OVERRIDE_NAMES, Gains, gains_from_overrides
-from softarm_fmu.obstacles import Box, Rectangle, Sphere
-from softarm_fmu.scenario import BUILTIN, load_scenario, parse_scenario
+from softarm_fmu.controller.gains import OVERRIDE_NAMES, Gains, gains_from_overrides
+from softarm_fmu.world.obstacles import Box, Rectangle, Sphere
+from softarm_fmu.world.scenario import BUILTIN, load_scenario, parse_scenario
 
 sys.path.insert(0, str(Path(__file__).parent))
 import reference_model as ref  # noqa: E402

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from softarm_fmu import validate as val
+from softarm_fmu.fmu import validate as val
 
 
 def _fmpy_cli() -> list[str]:

@@ -9,7 +9,7 @@ __all__ = ["cli_analyze", "analyze"]
 
 def analyze(params: list[str] | None = None, out: str | Path | None = None, quick: bool = False,
             fmu: str | Path | None = None, show_progress: bool = False) -> list[Path]:
-    """Run the analysis with the controller's defaults (``softarm_fmu.gains``) and overrides.
+    """Run the analysis with the controller's defaults (``softarm_fmu.controller.gains``) and overrides.
 
     Parameters
     ----------
@@ -30,10 +30,10 @@ def analyze(params: list[str] | None = None, out: str | Path | None = None, quic
     list of Path
         The files written (report.json, the figures, report.md).
     """
-    from ..build import build_fmu
-    from ..gains import Gains, gains_from_overrides
-    from ..paths import project_root
-    from ..runner import parse_params
+    from ..fmu.build import build_fmu
+    from ..controller.gains import Gains, gains_from_overrides
+    from ..resources import project_root
+    from ..sim.run import parse_params
     from .report import run_analysis, write_report
 
     gain_over, plant = parse_params(params or [])

@@ -2,14 +2,14 @@
 
 An operating point is where the PD stop and the null-space loop act in practice: the tip
 held at a goal with the null-space targets settled, everything at rest.  It is found by
-co-simulating the project's controller (:class:`softarm_fmu.controller.Controller`, no
-obstacles) with the FMU through the project's master (:func:`softarm_fmu.cosim.simulate`)
+co-simulating the project's controller (:class:`softarm_fmu.controller.core.Controller`, no
+obstacles) with the FMU through the project's master (:func:`softarm_fmu.sim.cosim.simulate`)
 until the arm is at rest at the goal.  Any configuration can be passed instead.
 
 The controller's null-space targets depend on the measured ``q`` and ``kappa`` and on the
 goal (eq. 15-17); their Jacobians ``T = dq_T/dq`` (through ``kappa(q)`` too, with
 ``dkappa/dq`` from the FMU's linearisation) and ``G = dq_T/dx_g`` are taken by central
-differences of the controller's own :func:`softarm_fmu.redundancy.targets`.
+differences of the controller's own :func:`softarm_fmu.controller.redundancy.targets`.
 """
 from __future__ import annotations
 
@@ -21,13 +21,13 @@ from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 import numpy as np
 
 from ..errors import ParameterError, SoftArmError
-from ..fmu_io import FMUFile, load_fmu
-from ..gains import Gains
+from ..fmi.io import FMUFile, load_fmu
+from ..controller.gains import Gains
 from .linearize import discrete_plant, linearize
 from .loops import ClosedLoop, DiscretePlant, NullGains, PDGains, closed_loop_matrix
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
-    from ..controller import Controller, PlantInfo
+    from ..controller.core import Controller, PlantInfo
 
 __all__ = [
     "OperatingPoint",
@@ -44,12 +44,12 @@ __all__ = [
 
 
 def pd_gains(g: Gains) -> PDGains:
-    """The PD-stop gains of a :class:`~softarm_fmu.gains.Gains`."""
+    """The PD-stop gains of a :class:`~softarm_fmu.controller.gains.Gains`."""
     return PDGains(K_P=g.K_P, K_D=g.K_D)
 
 
 def null_gains(g: Gains) -> NullGains:
-    """The null-space gains of a :class:`~softarm_fmu.gains.Gains`."""
+    """The null-space gains of a :class:`~softarm_fmu.controller.gains.Gains`."""
     return NullGains(K_Pz=g.K_Pz, K_Dz=g.K_Dz, lam=g.lambda_)
 
 
@@ -79,18 +79,18 @@ class OperatingPoint:
 
 
 def plant_info(values: object) -> PlantInfo:
-    """The controller's :class:`~softarm_fmu.controller.PlantInfo` from the master's plant values
-    (:meth:`~softarm_fmu.controller.PlantInfo.from_values`)."""
-    from ..controller import PlantInfo
+    """The controller's :class:`~softarm_fmu.controller.core.PlantInfo` from the master's plant values
+    (:meth:`~softarm_fmu.controller.core.PlantInfo.from_values`)."""
+    from ..controller.core import PlantInfo
 
     return PlantInfo.from_values(values)
 
 
 def make_controller(gains: Gains, goal: Sequence[float]) -> Callable[[object], Controller]:
-    """Factory for :func:`softarm_fmu.cosim.simulate`: the project's controller, no obstacles."""
-    from ..controller import Controller
-    from ..scenario import Goal
-    from ..sensor import Sensor
+    """Factory for :func:`softarm_fmu.sim.cosim.simulate`: the project's controller, no obstacles."""
+    from ..controller.core import Controller
+    from ..world.scenario import Goal
+    from ..controller.sensor import Sensor
 
     def build(values: object) -> Controller:
         return Controller(gains, plant_info(values), [Goal(np.asarray(goal, float))],
@@ -111,7 +111,7 @@ def rest_configuration(fmu: str | Path | FMUFile, goal: Sequence[float], gains: 
         If after ``duration`` the tip is not within ``tol_m`` of the goal or the scaled
         actuator velocity is above ``tol_rate`` (fractions of the range per second).
     """
-    from ..cosim import simulate
+    from ..sim.cosim import simulate
 
     f = fmu if isinstance(fmu, FMUFile) else load_fmu(fmu)
     g = np.asarray(goal, float)
@@ -133,7 +133,7 @@ def rest_configuration(fmu: str | Path | FMUFile, goal: Sequence[float], gains: 
 
 
 def _targets_fn(gains: Gains, values: object):
-    from ..redundancy import TargetState, target_bounds, targets
+    from ..controller.redundancy import TargetState, target_bounds, targets
 
     lo, hi = target_bounds(list(values.q_min), list(values.q_max))
 
@@ -228,7 +228,7 @@ def loop_model(fmu: str | Path | FMUFile, op: OperatingPoint, gains: Gains,
 
     ``with_targets=False`` treats ``q_T`` as constant (``T = G = 0``).
     """
-    from ..cosim import PlantValues
+    from ..sim.cosim import PlantValues
 
     f = fmu if isinstance(fmu, FMUFile) else load_fmu(fmu)
     params = dict(plant_params or {})

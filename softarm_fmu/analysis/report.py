@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 import numpy as np
 
 from ..errors import SoftArmError
-from ..fmu_io import FMUFile, load_fmu
-from ..gains import Gains
+from ..fmi.io import FMUFile, load_fmu
+from ..controller.gains import Gains
 from . import design as design_mod
 from .loops import (DiscretePlant, NullGains, PDGains, closed_loop_matrix, combined_loop, controller_delay_samples,
                     null_controller, null_loop, null_loop_direction, pd_controller, pd_loop, pd_loop_axis,
@@ -29,7 +29,7 @@ from .operating import LoopModel, loop_model, operating_point_at, rest_configura
 from .validation import validate
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
-    from ..cosim import PlantValues
+    from ..sim.cosim import PlantValues
 
 __all__ = ["run_analysis", "write_report", "measure_delays", "tau_sweep", "configuration_sweep", "Analysis"]
 
@@ -147,14 +147,14 @@ def measure_delays(fmu: FMUFile, model: LoopModel) -> dict:
 
     * plant: a one-step impulse in ``q_cmd[j]`` sent at step ``k0`` (held over
       ``[t_k0, t_k0+1]``); the first sample of ``x_tip`` (or ``q``) that changes.
-    * controller: two copies of :class:`softarm_fmu.controller.Controller` fed the same
+    * controller: two copies of :class:`softarm_fmu.controller.core.Controller` fed the same
       measurements except a perturbation of ``x_tip`` (PD path) or ``q`` (null path) at step
       ``k0``; the first step whose returned ``q_cmd`` differs.
     """
-    from ..controller import Controller
-    from ..cosim import simulate
-    from ..scenario import Goal
-    from ..sensor import Sensor
+    from ..controller.core import Controller
+    from ..sim.cosim import simulate
+    from ..world.scenario import Goal
+    from ..controller.sensor import Sensor
     from .operating import plant_info
 
     q0 = model.op.q
@@ -224,7 +224,7 @@ def measure_delays(fmu: FMUFile, model: LoopModel) -> dict:
 
 def _plant_values(fmu: FMUFile, model: LoopModel) -> PlantValues:
     """The plant values the master would read: start values with the model's parameter overrides."""
-    from ..cosim import PlantValues
+    from ..sim.cosim import PlantValues
 
     res = fmu.resolve_parameters(model.plant_params)
 

@@ -1,13 +1,13 @@
 """Predicted against co-simulated: small steps and the critical gain multiplier.
 
-Co-simulation runs go through the project's master (:func:`softarm_fmu.cosim.simulate`)
+Co-simulation runs go through the project's master (:func:`softarm_fmu.sim.cosim.simulate`)
 with the FMU in the loop.  The controller is :class:`ContractController`: the six steps of
 the controller contract for the PD stop and the null space and nothing else (no goal
 switching, avoidance or anti-windup, none of which acts near a goal without obstacles),
 with the null-space targets either fixed (``q_T``, as the loops are analysed) or computed
-each step by a callback (e.g. the project's :func:`softarm_fmu.redundancy.targets`).
+each step by a callback (e.g. the project's :func:`softarm_fmu.controller.redundancy.targets`).
 The tests check that with the project's targets it reproduces
-:class:`softarm_fmu.controller.Controller` step for step, so what is validated here is the
+:class:`softarm_fmu.controller.core.Controller` step for step, so what is validated here is the
 project's controller.
 
 Metrics (of a response ``y`` normalised so that it goes from 0 to 1):
@@ -29,12 +29,12 @@ from typing import TYPE_CHECKING, Callable, Sequence
 import numpy as np
 
 from ..errors import ParameterError
-from ..fmu_io import FMUFile, load_fmu
+from ..fmi.io import FMUFile, load_fmu
 from .loops import NullGains, PDGains
 from .operating import LoopModel
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
-    from ..cosim import CosimResult
+    from ..sim.cosim import CosimResult
 
 __all__ = [
     "ContractController",
@@ -140,9 +140,9 @@ def simulate_contract(fmu: str | Path | FMUFile, model: LoopModel, q0: np.ndarra
                       q_target: np.ndarray | None = None) -> CosimResult:
     """Co-simulate :class:`ContractController` with the FMU through the project's master.
 
-    Returns the master's :class:`~softarm_fmu.cosim.CosimResult`.
+    Returns the master's :class:`~softarm_fmu.sim.cosim.CosimResult`.
     """
-    from ..cosim import simulate
+    from ..sim.cosim import simulate
 
     pd = model.pd if pd is None else pd
     ns = model.ns if ns is None else ns

@@ -37,7 +37,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 __all__ = [
     "SCENARIOS",
@@ -147,7 +147,7 @@ class RunCache:
     Parameters
     ----------
     fmu_paths : mapping {2: path, 3: path}, optional
-        The FMUs (default: :func:`softarm_fmu.build.build_fmu` of each version).
+        The FMUs (default: :func:`softarm_fmu.fmu.build.build_fmu` of each version).
     runner : callable, optional
         ``runner(key) -> RunOutcome``-like object with ``metrics``, ``result`` and
         ``scenario`` (for tests of the checks themselves); default co-simulates.
@@ -161,7 +161,7 @@ class RunCache:
         self._out: dict[RunKey, Any] = {}
 
     def _fmu(self, fmi: int) -> Any:
-        from .fmu_io import load_fmu
+        from ..fmi.io import load_fmu
 
         if fmi not in (2, 3):
             raise ParameterError(f"FMI version {fmi!r}: expected 2 or 3")
@@ -169,19 +169,19 @@ class RunCache:
             if self._paths is not None and fmi in self._paths:
                 path = self._paths[fmi]
             else:
-                from .build import build_fmu
+                from ..fmu.build import build_fmu
 
                 path = build_fmu(fmi)
             self._fmus[fmi] = load_fmu(path)
         return self._fmus[fmi]
 
     def outcome(self, key: RunKey) -> Any:
-        """The :class:`~softarm_fmu.runner.RunOutcome` of ``key`` (co-simulated on first use)."""
+        """The :class:`~softarm_fmu.sim.run.RunOutcome` of ``key`` (co-simulated on first use)."""
         if key not in self._out:
             if self._runner is not None:
                 self._out[key] = self._runner(key)
             else:
-                from .runner import execute
+                from ..sim.run import execute
 
                 self._out[key] = execute(key.scenario, key.controller, key.fmi, key.params(), key.ideal,
                                          self._fmu(key.fmi))

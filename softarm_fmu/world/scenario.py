@@ -35,10 +35,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ParameterError, ScenarioError
+from ..errors import ParameterError, ScenarioError
 from .obstacles import Box, Obstacle, Rectangle, Sphere
-from .paths import scenarios_dir
-from .variables import Q_START_DEFAULT
+from ..resources import scenarios_dir
+from ..variables import Q_START_DEFAULT
 
 #: Names of the scenarios shipped in ``models/scenarios``.
 BUILTIN = ("fig5", "fig6", "fig7")

@@ -4,7 +4,7 @@ The controller runs outside the FMU.  Each communication step the master
 reads the plant's measured actuator state ``q``, tip position ``x_tip``,
 Jacobian ``J`` and curvature ``kappa``, calls :meth:`Controller.step` and
 writes the returned set-points to the FMU's ``q_cmd``.  It senses obstacles
-only through its :class:`~softarm_fmu.sensor.Sensor`.
+only through its :class:`~softarm_fmu.controller.sensor.Sensor`.
 """
 from __future__ import annotations
 
@@ -16,13 +16,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .avoidance import EFP_CAP, efp_force, mfi_turn
-from .errors import ParameterError
+from ..errors import ParameterError
 from .gains import Gains
 from .navigation import go_to_goal_force
 from .redundancy import TargetState, resolve, target_bounds, targets
-from .scenario import Goal
+from ..world.scenario import Goal
 from .sensor import Sensor
-from .variables import Q_MAX_DEFAULT, Q_MIN_DEFAULT, TABLE1
+from ..variables import Q_MAX_DEFAULT, Q_MIN_DEFAULT, TABLE1
 
 #: A goal counts as reached only if the commanded speed is also below this
 #: fraction of v_d (the tip is being stopped there, not passing through).
@@ -60,7 +60,7 @@ class PlantInfo:
         ----------
         values : PlantValues
             Anything with ``r``, ``E``, ``p0``, ``l0``, ``q_min`` and ``q_max``
-            (:class:`softarm_fmu.cosim.PlantValues`); the ranges are copied.
+            (:class:`softarm_fmu.sim.cosim.PlantValues`); the ranges are copied.
 
         Raises
         ------
@@ -103,7 +103,7 @@ class Controller:
         field baseline.
     clearance_radius : float, optional
         Radius subtracted from the sensed distance by both avoidance fields
-        (:mod:`softarm_fmu.avoidance`: they work with the clearance of the
+        (:mod:`softarm_fmu.controller.avoidance`: they work with the clearance of the
         arm's tube, ``|r_o| - r``).  Default: the plant's ``r``; 0 gives the
         paper's point tip.  Must satisfy ``0 <= clearance_radius < r_l``.
 
@@ -125,19 +125,19 @@ class Controller:
        clearance ``|r_o| - clearance_radius`` of the arm's tube.  ``F_o`` is eq. 13 integrated
        exactly over the step on the velocity after the go-to-goal increment:
        ``F_o dt = mfi_turn(xdot + F_tg dt) - (xdot + F_tg dt)``
-       (:func:`~softarm_fmu.avoidance.mfi_turn`: a pure turn, first-order
+       (:func:`~softarm_fmu.controller.avoidance.mfi_turn`: a pure turn, first-order
        equal to ``F_o dt`` of eq. 13, which the explicit step would overshoot
        within ``c dt`` = 3 cm of a surface; it acts only while the tip
        approaches the obstacle).  ``F_e`` is added explicitly, its norm
        capped at ``EFP_CAP K_v v_d``.
     3. ``xdot <- xdot + F dt``.
     4. ``qdot = J+ xdot + lambda (I - J+ J) z`` with the range-scaled
-       pseudo-inverse (eq. 14, :mod:`softarm_fmu.redundancy`).
+       pseudo-inverse (eq. 14, :mod:`softarm_fmu.controller.redundancy`).
     5. ``zdot = -K_Pz (q - q_T) - K_Dz qdot``, ``z <- qdot + zdot dt``
        (eq. 18; ``q`` = measured state, ``q_T`` from eq. 15-17 with the
        measured ``q`` and ``kappa``; the tendon target also takes the
        pressure set-point sent in the previous step, ``q_cmd[5]``, see
-       :func:`~softarm_fmu.redundancy.tendon_target`).
+       :func:`~softarm_fmu.controller.redundancy.tendon_target`).
     6. ``q_cmd <- q_cmd + qdot dt``: the controller integrates its own
        set-points, starting from ``q0`` (:meth:`reset`).  They are kept
        within the range widened by ``WINDUP_MARGIN`` (anti-windup); the

@@ -19,8 +19,8 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import ParameterError
-from .obstacles import Obstacle
+from ..errors import ParameterError
+from ..world.obstacles import Obstacle
 
 
 class Sensor:

@@ -3,14 +3,14 @@
 ``README.md`` holds the table between the markers :data:`BEGIN` and
 :data:`END`; :func:`replace_table` rewrites that region and
 ``tests/test_codegen.py`` checks that the committed README matches.
-``python -m softarm_fmu.readme_table`` updates ``README.md`` in place.
+``python -m softarm_fmu.fmu.readme_table`` updates ``README.md`` in place.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import SoftArmError
-from .variables import VARIABLES, VR_TIME, Variable
+from ..errors import SoftArmError
+from ..variables import VARIABLES, VR_TIME, Variable
 
 BEGIN = "<!-- variables:begin -->"
 END = "<!-- variables:end -->"
@@ -107,7 +107,7 @@ def update_readme(path: str | Path) -> bool:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from .paths import project_root
+    from ..resources import project_root
 
     readme = project_root() / "README.md"
     print(f"{readme}: {'updated' if update_readme(readme) else 'up to date'}")

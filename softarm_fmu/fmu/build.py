@@ -33,9 +33,10 @@ import zipfile
 from pathlib import Path
 from typing import Iterator, Sequence
 
-from . import codegen, model_description as md, variables
-from .errors import BuildError
-from .paths import default_build_dir, fmu_src_dir
+from . import codegen, model_description as md
+from .. import variables
+from ..errors import BuildError
+from ..resources import default_build_dir, fmu_src_dir
 
 #: Compiler flags (besides include directories, definitions, sources, output and ``-lm``).
 CFLAGS: tuple[str, ...] = (

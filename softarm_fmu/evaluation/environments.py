@@ -60,10 +60,10 @@ from typing import Any, Union
 
 import numpy as np
 
-from .errors import ParameterError, SoftArmError
-from .gains import Gains
-from .redundancy import arm_length
-from .variables import N_BODY
+from ..errors import ParameterError, SoftArmError
+from ..controller.gains import Gains
+from ..controller.redundancy import arm_length
+from ..variables import N_BODY
 
 __all__ = [
     "PaperSpec",
@@ -179,9 +179,9 @@ def obstacle_gap(a: Any, b: Any) -> float:
     radius).  Two rectangles: the smallest distance between two disjoint convex
     polygons is attained on an edge of one of them, and where they intersect an
     edge of one touches the other, so it is the minimum over the eight edges of
-    :meth:`~softarm_fmu.obstacles.Obstacle.segment_distance` to the other one.
+    :meth:`~softarm_fmu.world.obstacles.Obstacle.segment_distance` to the other one.
     """
-    from .obstacles import Rectangle, Sphere
+    from ..world.obstacles import Rectangle, Sphere
 
     if isinstance(a, Sphere):
         return float(b.signed_distance(a.center)) - a.radius
@@ -206,7 +206,7 @@ def _facing(psi: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
 def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, goal: np.ndarray,
                     psi: float) -> tuple[Any, str]:
     """One obstacle of the ``paper`` distribution on the way from ``tip0`` to ``goal``."""
-    from .obstacles import Rectangle, Sphere
+    from ..world.obstacles import Rectangle, Sphere
 
     d_hat = np.array([math.cos(psi), math.sin(psi), 0.0])
     lat = np.array([-d_hat[1], d_hat[0], 0.0])
@@ -235,7 +235,7 @@ def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray,
 def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, body0: np.ndarray,
                 r: float) -> tuple[np.ndarray, list[Any], list[str]] | None:
     """Goal and obstacles of the ``paper`` distribution, or ``None`` if an obstacle did not fit."""
-    from .obstacles import min_signed_distance
+    from ..world.obstacles import min_signed_distance
 
     psi = rng.uniform(-math.pi, math.pi)
     dist = rng.uniform(*spec.goal_distance)
@@ -268,7 +268,7 @@ def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, bod
 
 
 def _draw_clutter(rng: np.random.Generator, spec: ClutterSpec, tip0: np.ndarray) -> tuple[np.ndarray, list[Any], list[str]]:
-    from .obstacles import Rectangle, Sphere
+    from ..world.obstacles import Rectangle, Sphere
 
     psi = rng.uniform(-math.pi, math.pi)
     dist = rng.uniform(*spec.goal_distance)
@@ -311,9 +311,9 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
     SoftArmError
         If no valid environment is found in :data:`MAX_TRIES` attempts.
     """
-    from .obstacles import min_signed_distance
-    from .scenario import Goal, Scenario
-    from .variables import Q_START_DEFAULT, TABLE1
+    from ..world.obstacles import min_signed_distance
+    from ..world.scenario import Goal, Scenario
+    from ..variables import Q_START_DEFAULT, TABLE1
 
     sp = resolve_spec(spec)
     rng = np.random.default_rng(int(seed))
@@ -345,7 +345,7 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
 
 
 def make_environment(seed: int, spec: SpecLike = "paper", duration: float | None = None) -> Any:
-    """The scenario (:class:`softarm_fmu.scenario.Scenario`) of :func:`generate`."""
+    """The scenario (:class:`softarm_fmu.world.scenario.Scenario`) of :func:`generate`."""
     return generate(seed, spec, duration).scenario
 
 

@@ -125,7 +125,7 @@ def plot_snapshots(
     rec : Recording
         ``body`` (N, M, 3), ``x_tip`` (N, 3), ``t`` (N,).
     obstacles : sequence
-        :mod:`softarm_fmu.obstacles` objects.
+        :mod:`softarm_fmu.world.obstacles` objects.
     goals : (G, 3) array
     r : float
         Arm radius (tube radius).

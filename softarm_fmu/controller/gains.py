@@ -36,7 +36,7 @@ verified the controller's initial choice and tightened it:
 It lies in the horizontal plane in which the scenarios mostly move, so that
 for horizontal ``xdot`` and ``r_g`` the geometric controller turns within that
 plane; its antipode (moving along -x) is a coordinate singularity of the
-Rodrigues form (handled, see :mod:`softarm_fmu.geometry`).
+Rodrigues form (handled, see :mod:`softarm_fmu.controller.geometry`).
 
 ``f_min, f_max`` are the tendon tensions whose mid-value is the tendon target
 of the null space (eq. 16's ``f_T``).
@@ -47,7 +47,7 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Mapping
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 
 @dataclass(frozen=True)

@@ -2,11 +2,11 @@
 
 Library use::
 
-    from softarm_fmu.runner import run_scenario
+    from softarm_fmu.sim.run import run_scenario
     m = run_scenario("fig5", controller="efp", fmi=2, params={"c_e": 3e-5, "plant.tau[3]": 0})
     m["stalled"], m["goals_reached"]
 
-``run_scenario`` returns the metrics dict (:mod:`softarm_fmu.metrics`); with ``out``
+``run_scenario`` returns the metrics dict (:mod:`softarm_fmu.evaluation.metrics`); with ``out``
 it also writes ``metrics.json``, ``trajectory.csv`` and the pictures
 (``snapshots.png``, ``actuators.png``, ``timeseries.png``) into that folder.
 
@@ -43,11 +43,11 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .cosim import CosimResult, PlantValues, simulate
-from .errors import FMUError, ParameterError, SoftArmError
-from .fmu_io import FMUFile, load_fmu
-from .metrics import clearances, compute_metrics
-from .scenario import DEFAULT_TOLERANCE
-from .variables import ACTUATORS
+from ..errors import FMUError, ParameterError, SoftArmError
+from ..fmi.io import FMUFile, load_fmu
+from ..evaluation.metrics import clearances, compute_metrics
+from ..world.scenario import DEFAULT_TOLERANCE
+from ..variables import ACTUATORS
 
 __all__ = [
     "RunOutcome",
@@ -89,8 +89,8 @@ def parse_params(items: Sequence[str] | Mapping[str, Any] | None) -> tuple[dict[
     Returns
     -------
     (gains, plant) : tuple of dict
-        Gain overrides (for :func:`softarm_fmu.gains.gains_from_overrides`) and plant
-        parameters without the prefix (for :meth:`softarm_fmu.fmu_io.FMUFile.resolve_parameters`).
+        Gain overrides (for :func:`softarm_fmu.controller.gains.gains_from_overrides`) and plant
+        parameters without the prefix (for :meth:`softarm_fmu.fmi.io.FMUFile.resolve_parameters`).
 
     Raises
     ------
@@ -143,7 +143,7 @@ class RunOutcome:
 
 def _load_scenario(scenario: Any) -> Any:
     if isinstance(scenario, (str, Path)):
-        from .scenario import load_scenario
+        from ..world.scenario import load_scenario
 
         return load_scenario(scenario)
     return scenario
@@ -156,8 +156,8 @@ def _goals_arrays(scenario: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _default_controller_factory(kind: str, gains: Any, scenario: Any) -> Callable[[PlantValues], Any]:
-    from .controller import Controller, PlantInfo
-    from .sensor import Sensor
+    from ..controller.core import Controller, PlantInfo
+    from ..controller.sensor import Sensor
 
     def make(p: PlantValues) -> Any:
         return Controller(gains, PlantInfo.from_values(p), scenario.goals, Sensor(scenario.obstacles, gains.r_l), kind=kind)
@@ -169,7 +169,7 @@ def _fmu_file(fmu: str | Path | FMUFile | None, fmi: int | str) -> FMUFile:
     if isinstance(fmu, FMUFile):
         return fmu
     if fmu is None:
-        from .build import build_fmu
+        from ..fmu.build import build_fmu
 
         fmu = build_fmu(int(fmi))
     return load_fmu(fmu)
@@ -178,7 +178,7 @@ def _fmu_file(fmu: str | Path | FMUFile | None, fmi: int | str) -> FMUFile:
 def _signed_distance(obstacles: Sequence[Any]) -> Callable[[np.ndarray], np.ndarray] | None:
     if not obstacles:
         return None
-    from .obstacles import min_signed_distance
+    from ..world.obstacles import min_signed_distance
 
     obs = list(obstacles)
     return lambda pts: min_signed_distance(obs, pts)
@@ -208,7 +208,7 @@ def execute(
     FMUError
         If the FMU fails.
     """
-    from .gains import gains_from_overrides
+    from ..controller.gains import gains_from_overrides
 
     if controller not in ("mfi", "efp") and make_controller is None:
         raise ParameterError(f"controller {controller!r} is not one of 'mfi', 'efp'")
@@ -301,7 +301,7 @@ def write_outputs(o: RunOutcome, out: str | Path, plots: bool = True) -> list[Pa
     files.append(p)
     rec = o.result.rec
     if plots and rec.n and o.result.plant is not None:
-        from . import plots as pl
+        from ..evaluation import plots as pl
 
         goals, _ = _goals_arrays(o.scenario)
         title = f"{o.scenario.name}: {o.controller.upper()} (FMI {o.metrics.get('fmi_version')})"
@@ -474,9 +474,9 @@ def _available(module: str) -> bool:
 def _demo_validate(paths: Sequence[Path]) -> list[str]:
     """Brief validation of the FMUs; returns the names of failed checks (missing tools are skipped)."""
     try:
-        from . import validate as val
+        from ..fmu import validate as val
     except ImportError:
-        print("validation: softarm_fmu.validate is not available; skipped")
+        print("validation: softarm_fmu.fmu.validate is not available; skipped")
         return []
     checks = [("fmpy validate", val.check_fmpy, "fmpy")]
     if _available("fmu_manipulation_toolbox"):
@@ -525,7 +525,7 @@ def _demo_run(scen: str, ctrl: str, fmu: Path, out: Path | None, plots: bool) ->
 
 def cli_demo(args: argparse.Namespace) -> int:
     """``softarm demo``: build and validate the FMUs, run fig5 (EFP, MFI) and fig7 (MFI), print a table."""
-    from .build import build_fmu
+    from ..fmu.build import build_fmu
 
     out = Path(args.out) if getattr(args, "out", None) else _default_out("demo")
     print("1. building the SoftArm FMUs (incremental)")

@@ -1,13 +1,13 @@
 """``softarm bench``: both controllers in randomised environments, success rates with Wilson intervals.
 
 The environments and their two distributions (``paper``, ``clutter``) are described in
-:mod:`softarm_fmu.environments`.
+:mod:`softarm_fmu.evaluation.environments`.
 
 Both controllers run in every environment (FMI 2.0 by default, default actuator
 dynamics); each run is one row of ``runs.csv``.  A run's failure cause is, in
 this order of precedence: ``error`` (the FMU or controller failed),
 ``tip_collision`` (the tip point inside a solid, or its path touching a plate
-between samples, :meth:`~softarm_fmu.obstacles.Obstacle.segment_distance`),
+between samples, :meth:`~softarm_fmu.world.obstacles.Obstacle.segment_distance`),
 ``body_collision`` (a backbone sample closer than ``r`` to an obstacle; the row
 says which sample is deepest, 0 being the base, and whether it is the tip end,
 sample N-1, or the shaft),
@@ -35,8 +35,8 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from .environments import environment_dict, generate, resolve_spec
-from .errors import ParameterError, SoftArmError
-from .gains import Gains
+from ..errors import ParameterError, SoftArmError
+from ..controller.gains import Gains
 from .metrics import STALL_SPEED_M_S, STALL_TIME_S, wilson_interval
 
 __all__ = [
@@ -69,7 +69,7 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(fmu_path: str, params: list[str]) -> None:
-    from .fmu_io import load_fmu
+    from ..fmi.io import load_fmu
 
     _WORKER["fmu"] = load_fmu(fmu_path)
     _WORKER["params"] = params
@@ -174,8 +174,8 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
     ``None`` is the environment's own, ``distribution`` defaults to ``"paper"``.
     The controller :data:`REFERENCE` runs MFI with the obstacles removed.
     """
-    from .runner import execute
-    from .scenario import Scenario
+    from ..sim.run import execute
+    from ..world.scenario import Scenario
 
     seed, controller = int(task[0]), str(task[1])
     duration = task[2] if len(task) > 2 else None
@@ -412,10 +412,10 @@ def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (),
 
 def cli_bench(args: argparse.Namespace) -> int:
     """``softarm bench --seeds N --workers K``: write runs.csv, environments.json, summary.json."""
-    from .build import build_fmu
-    from .fmu_io import load_fmu
-    from .gains import gains_from_overrides
-    from .runner import parse_params
+    from ..fmu.build import build_fmu
+    from ..fmi.io import load_fmu
+    from ..controller.gains import gains_from_overrides
+    from ..sim.run import parse_params
 
     n = int(args.seeds)
     if n < 1:

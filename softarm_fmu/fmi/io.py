@@ -36,7 +36,7 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .errors import FMUError, ParameterError
+from ..errors import FMUError, ParameterError
 
 __all__ = [
     "VarRef",

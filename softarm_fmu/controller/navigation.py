@@ -7,7 +7,7 @@ towards the goal and the speed controller ``F_v`` holds the speed at ``v_d``;
 near it the PD stop ``F_pd`` brings the tip to rest at the goal.
 
 All functions take 3-vectors as any indexable (tuple, list, ndarray) and
-return plain-float tuples (see :mod:`softarm_fmu.geometry` for why).
+return plain-float tuples (see :mod:`softarm_fmu.controller.geometry` for why).
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def geometric_force(r_g: Sequence[float], xdot: Sequence[float], K_omega: float,
     """Geometric direction controller ``F_gc`` (eq. 8-9).
 
     ``R_v`` and ``R_g`` rotate ``r_ref`` onto ``xdot/|xdot|`` and
-    ``r_g/|r_g|`` (:func:`~softarm_fmu.geometry.rotation_onto`);
+    ``r_g/|r_g|`` (:func:`~softarm_fmu.controller.geometry.rotation_onto`);
     ``w_g = -K_omega log(R_g^T R_v)``, ``w_ref = R_g w_g`` and
     ``F_gc = w_ref x xdot``.  It rotates ``xdot`` towards ``r_g`` without
     changing its magnitude (to first order).

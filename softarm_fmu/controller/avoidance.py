@@ -2,7 +2,7 @@
 electric-field baseline (EFP).
 
 ``r_o`` is the sensor's vector from the tip to the closest obstacle point
-(:mod:`softarm_fmu.sensor`); both fields vanish for ``|r_o| >= r_l``.
+(:mod:`softarm_fmu.controller.sensor`); both fields vanish for ``|r_o| >= r_l``.
 
 MFI (eq. 12-13)
     ``l_a = xdot/|xdot|``, ``l_o = l_a - (l_a . r_o) r_o / |r_o|^2`` (the
@@ -88,7 +88,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from .errors import ParameterError
+from ..errors import ParameterError
 from .geometry import Vec3
 
 #: Half-width of the head-on cone: below this |l_o| the current is replaced.

@@ -24,7 +24,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 

@@ -19,9 +19,9 @@ import uuid
 import xml.etree.ElementTree as ET
 from typing import Iterable, Sequence
 
-from . import __version__
-from .errors import BuildError
-from .variables import VARIABLES, VR_TIME, Variable, by_name
+from .. import __version__
+from ..errors import BuildError
+from ..variables import VARIABLES, VR_TIME, Variable, by_name
 
 #: ``modelIdentifier`` of both interfaces (and name of the shared library).
 MODEL_IDENTIFIER = "SoftArm"
@@ -62,7 +62,7 @@ LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
 DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 10.0, "tolerance": 1e-6, "stepSize": 0.02}
 
 #: Name of the generating tool, written into both descriptions.
-GENERATION_TOOL = f"softarm-fmu {__version__} (softarm_fmu.model_description)"
+GENERATION_TOOL = f"softarm-fmu {__version__} (softarm_fmu.fmu.model_description)"
 
 # --------------------------------------------------------------------------- dependencies
 #: A known of an unknown: (variable name, 0-based element index).

@@ -19,7 +19,7 @@ by the controller.
 
 The controller is anything with ``reset(q0, x_tip0)`` and
 ``step(q, x_tip, J, kappa) -> q_cmd`` (see :class:`ControllerLike`); by default
-:class:`softarm_fmu.controller.Controller` is built for the scenario.
+:class:`softarm_fmu.controller.core.Controller` is built for the scenario.
 """
 from __future__ import annotations
 
@@ -32,9 +32,9 @@ from typing import Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from .errors import FMUError, ParameterError
-from .fmu_io import FMUFile, FMUInstance, load_fmu
-from .variables import by_name
+from ..errors import FMUError, ParameterError
+from ..fmi.io import FMUFile, FMUInstance, load_fmu
+from ..variables import by_name
 
 __all__ = [
     "OUTPUTS",

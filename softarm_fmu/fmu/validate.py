@@ -32,8 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Sequence
 
-from .errors import SoftArmError
-from .variables import by_name
+from ..errors import SoftArmError
+from ..variables import by_name
 
 #: libcosim run: number of steps and step size [s] (libcosim counts time in ns).
 COSIM_STEPS = 100
@@ -231,7 +231,7 @@ def check_libcosim(fmu: Path) -> Verdict:
     version = fmi_version_of(fmu)
     with tempfile.TemporaryDirectory(prefix="softarm-validate-") as tmp:
         out = Path(tmp) / "result.json"
-        code = ("import sys; from softarm_fmu.validate import _child_main; "
+        code = ("import sys; from softarm_fmu.fmu.validate import _child_main; "
                 "_child_main(sys.argv[1], sys.argv[2])")
         try:
             proc = subprocess.run([sys.executable, "-c", code, str(fmu.resolve()), str(out)],
