@@ -5,10 +5,10 @@ Usage::
 
     python analysis/make_claims_report.py [--seeds 100] [--workers 1] [--docs docs] [--out out/claims]
 
-1. co-simulates the claims matrix (:func:`softarm_fmu.evaluation.claims.evaluate_claims`: fig5-fig7, MFI and
+1. co-simulates the claims matrix (:func:`softarm_fmu.studies.claims.evaluate_claims`: fig5-fig7, MFI and
    EFP, FMI 2.0 and 3.0, default and ideal actuators, and MFI with ``lambda = 0``);
 2. runs ``softarm bench --seeds N`` (the ``paper`` distribution, through the CLI verb) and the same
-   seeds of the ``clutter`` distribution (:func:`softarm_fmu.evaluation.bench.bench_to_dir`), into ``--out``;
+   seeds of the ``clutter`` distribution (:func:`softarm_fmu.studies.bench.bench_to_dir`), into ``--out``;
 3. re-runs the bench environments that expose controller defects and traces them;
 4. writes the figures (``docs/img/*.png``, 80 dpi) and ``docs/claims.md``.
 
@@ -132,7 +132,7 @@ def fig5_figure(cache: Any, path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from softarm_fmu.evaluation.claims import RunKey
+    from softarm_fmu.studies.claims import RunKey
 
     oe, om = cache.outcome(RunKey("fig5", "efp")), cache.outcome(RunKey("fig5", "mfi"))
     lo, hi = np.array([-0.06, -0.16, 0.0]), np.array([0.24, 0.16, 0.32])
@@ -155,7 +155,7 @@ def fig7_figure(cache: Any, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, Polygon
-    from softarm_fmu.evaluation.claims import RunKey
+    from softarm_fmu.studies.claims import RunKey
 
     o = cache.outcome(RunKey("fig7", "mfi"))
     fig = plt.figure(figsize=(9.0, 4.0))
@@ -199,7 +199,7 @@ def actuator_figure(cache: Any, path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from softarm_fmu.evaluation.claims import RunKey
+    from softarm_fmu.studies.claims import RunKey
 
     runs = [(cache.outcome(RunKey("fig7", "mfi")), "fig7 MFI, null-space targets (lambda = 1)"),
             (cache.outcome(RunKey("fig7", "mfi", lam=0.0)), "fig7 MFI, lambda = 0")]
@@ -237,7 +237,7 @@ def bench_figure(summaries: dict[str, dict[str, Any]], path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from softarm_fmu.evaluation.bench import FAILURE_CAUSES
+    from softarm_fmu.studies.bench import FAILURE_CAUSES
 
     cats = ["success", *[c for c in FAILURE_CAUSES if c != "error"], "error"]
     colors = {"success": "tab:green", "tip_collision": "tab:red", "body_collision": "salmon",
@@ -420,7 +420,7 @@ def _run(r: Any, controller: str, scenario: str | None = None, lam: float = 1.0)
 
 
 def claims_markdown(results: Sequence[Any]) -> str:
-    from softarm_fmu.evaluation.claims import SCENARIOS
+    from softarm_fmu.studies.claims import SCENARIOS
 
     c1, c2, c3 = (_claim_rows(results, k) for k in ("1", "2", "3"))
     c4 = _claim_rows(results, "4")[0]
@@ -551,7 +551,8 @@ def _doc_section(doc: str, start: str, end: str | None) -> str:
 
 def bench_markdown(summaries: dict[str, dict[str, Any]], rows: dict[str, list[dict[str, Any]]],
                    envs: dict[str, list[dict[str, Any]]], traces: list[dict[str, Any]], n: int) -> str:
-    from softarm_fmu.evaluation import bench, environments
+    from softarm_fmu.studies import bench
+    from softarm_fmu.evaluation import environments
 
     env_doc = environments.__doc__ or ""
     doc = bench.__doc__ or ""
@@ -712,7 +713,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                          "MFI failure per mechanism, see pick_traces)")
     args = ap.parse_args(argv)
 
-    from softarm_fmu.evaluation import bench, claims
+    from softarm_fmu.studies import bench, claims
     from softarm_fmu.fmu.build import build_fmu
     from softarm_fmu.cli import main as softarm
     from softarm_fmu.fmi.io import load_fmu

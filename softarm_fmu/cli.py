@@ -69,7 +69,7 @@ def parser() -> argparse.ArgumentParser:
                    help="environment distribution (default paper; clutter: the first generator)")
     _add_params(p)
     p.add_argument("--out", default=None, help="output folder (default: out/bench)")
-    p.set_defaults(func=_lazy("softarm_fmu.evaluation.bench:cli_bench"))
+    p.set_defaults(func=_lazy("softarm_fmu.studies.bench:cli_bench"))
 
     p = sub.add_parser("analyze", help="stability and margins of the PD-stop and null-space loops")
     _add_params(p)

@@ -10,7 +10,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from softarm_fmu.evaluation import bench, environments
+from softarm_fmu.studies import bench
+from softarm_fmu.evaluation import environments
 from softarm_fmu.errors import ParameterError
 from softarm_fmu.evaluation.metrics import wilson_interval
 from softarm_fmu.world.obstacles import Rectangle, Sphere, min_signed_distance

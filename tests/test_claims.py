@@ -5,7 +5,7 @@ Each (scenario, controller, FMI version, ideal, lambda) is co-simulated once per
 module (``runs`` fixture).  The tests assert on values recomputed here from the
 recordings (tip path, backbone, set-points, actuator states) with independent
 code, not only on the flags of ``metrics.json``, and check that
-:mod:`softarm_fmu.evaluation.claims` reaches the same verdicts and can fail.
+:mod:`softarm_fmu.studies.claims` reaches the same verdicts and can fail.
 """
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ import json
 import numpy as np
 import pytest
 
-from softarm_fmu.evaluation import claims
-from softarm_fmu.evaluation.claims import RunKey
+from softarm_fmu.studies import claims
+from softarm_fmu.studies.claims import RunKey
 
 VARIANTS = [pytest.param(fmi, ideal, id=f"fmi{fmi}-{'ideal' if ideal else 'default'}")
             for fmi, ideal in claims.VARIANTS]

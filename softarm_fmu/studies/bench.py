@@ -34,10 +34,10 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .environments import environment_dict, generate, resolve_spec
+from ..evaluation.environments import environment_dict, generate, resolve_spec
 from ..errors import ParameterError, SoftArmError
 from ..controller.gains import Gains
-from .metrics import STALL_SPEED_M_S, STALL_TIME_S, wilson_interval
+from ..evaluation.metrics import STALL_SPEED_M_S, STALL_TIME_S, wilson_interval
 
 __all__ = [
     "run_one",

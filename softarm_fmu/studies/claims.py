@@ -320,7 +320,7 @@ def claim_fig6(cache: RunCache, fmi: int = 2, ideal: bool = False) -> ClaimResul
 
 def claim_fig7(cache: RunCache, fmi: int = 2, ideal: bool = False) -> ClaimResult:
     """Claim 3: in fig7 MFI reaches every goal in order, no collision of tip or body."""
-    from .metrics import geometric_goals_reached
+    from ..evaluation.metrics import geometric_goals_reached
 
     km = RunKey("fig7", "mfi", fmi, ideal)
     om = cache.outcome(km)
