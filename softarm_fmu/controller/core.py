@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .avoidance import EFP_CAP, efp_force, mfi_turn
+from .body import TIP_END, BodyReading, BodySensor, jacobian_at, limit_scale, null_space_correction
 from ..errors import ParameterError
 from .gains import Gains
 from .navigation import go_to_goal_force
@@ -31,6 +32,8 @@ REACHED_SPEED_FRACTION = 0.2
 #: width at each end (anti-windup for unreachable requests; a set-point
 #: outside the range itself stays visible to the master as saturation).
 WINDUP_MARGIN = 0.1
+#: Avoidance modes: the paper's (tip only) and the whole body (docs/body_avoidance.md).
+AVOIDANCE_MODES: tuple[str, ...] = ("tip", "body")
 
 
 @dataclass
@@ -106,6 +109,16 @@ class Controller:
         (:mod:`softarm_fmu.controller.avoidance`: they work with the clearance of the
         arm's tube, ``|r_o| - r``).  Default: the plant's ``r``; 0 gives the
         paper's point tip.  Must satisfy ``0 <= clearance_radius < r_l``.
+    avoidance : {"tip", "body"}
+        ``"tip"`` (default): the paper's avoidance, the tip only (bit for bit
+        the behaviour before body mode existed).  ``"body"``: every part of the
+        arm that senses an obstacle also acts, through its own Jacobian, in the
+        null space of the tip task (:mod:`softarm_fmu.controller.body`);
+        :meth:`step` then needs ``phi``, ``length`` and ``J_body``.
+    body_sensor : BodySensor, optional
+        The body's view of the obstacles (body mode); default a
+        :class:`~softarm_fmu.controller.body.BodySensor` over the tip sensor's
+        obstacles with its range.
 
     Notes
     -----
@@ -133,6 +146,13 @@ class Controller:
     3. ``xdot <- xdot + F dt``.
     4. ``qdot = J+ xdot + lambda (I - J+ J) z`` with the range-scaled
        pseudo-inverse (eq. 14, :mod:`softarm_fmu.controller.redundancy`).
+       Body mode only (4b): every obstacle the backbone senses below the tip
+       end gives its arc point's wanted velocity change (the same field as the
+       tip, applied to that point's velocity ``J_i qdot``), realised in the
+       null space of ``J`` by damped least squares and scaled so that no
+       set-point is pushed out of the target band
+       (:func:`~softarm_fmu.controller.body.null_space_correction`,
+       :func:`~softarm_fmu.controller.body.limit_scale`); ``J qdot`` is unchanged.
     5. ``zdot = -K_Pz (q - q_T) - K_Dz qdot``, ``z <- qdot + zdot dt``
        (eq. 18; ``q`` = measured state, ``q_T`` from eq. 15-17 with the
        measured ``q`` and ``kappa``; the tendon target also takes the
@@ -148,9 +168,16 @@ class Controller:
     """
 
     def __init__(self, gains: Gains, plant: PlantInfo, goals: Sequence[Goal], sensor: Sensor,
-                 kind: Literal["mfi", "efp"] = "mfi", clearance_radius: float | None = None) -> None:
+                 kind: Literal["mfi", "efp"] = "mfi", clearance_radius: float | None = None,
+                 avoidance: Literal["tip", "body"] = "tip", body_sensor: BodySensor | None = None) -> None:
         if kind not in ("mfi", "efp"):
             raise ParameterError(f"controller kind must be 'mfi' or 'efp', got {kind!r}")
+        if avoidance not in AVOIDANCE_MODES:
+            raise ParameterError(f"avoidance must be one of {list(AVOIDANCE_MODES)}, got {avoidance!r}")
+        self.avoidance = avoidance
+        if avoidance == "body" and body_sensor is None:
+            body_sensor = BodySensor(sensor.obstacles, sensor.r_l)
+        self.body_sensor = body_sensor
         rad = float(plant.r) if clearance_radius is None else float(clearance_radius)
         if not (math.isfinite(rad) and 0.0 <= rad < gains.r_l):
             raise ParameterError(f"clearance radius must be in [0, r_l = {gains.r_l!r}), got {rad!r}")
@@ -175,6 +202,7 @@ class Controller:
                          r_ref=tuple(x / n for x in g.r_ref))
         self._v_reached = REACHED_SPEED_FRACTION * g.v_d
         self._efp_cap = EFP_CAP * g.K_v * g.v_d
+        self._span = np.array(span)
         self.reset(np.zeros(6), np.zeros(3))
 
     # ------------------------------------------------------------------ state
@@ -198,6 +226,8 @@ class Controller:
         self._qdot = [0.0] * 6
         self._q_T: list[float] = list(self._q_cmd)
         self._r_o: tuple[float, float, float] | None = None
+        self._body_active: list[BodyReading] = []
+        self._body_alpha = 1.0
         self._targets = TargetState()
         self._k = 0
         self.x_tip0 = np.asarray(x_tip0, dtype=float).copy()
@@ -214,6 +244,16 @@ class Controller:
     def last_r_o(self) -> NDArray[np.float64] | None:
         """The sensor reading of the last step (tip to closest obstacle point), or None."""
         return None if self._r_o is None else np.array(self._r_o)
+
+    @property
+    def body_readings(self) -> list[BodyReading]:
+        """Body mode: the body readings that acted in the last step (empty in tip mode)."""
+        return list(self._body_active)
+
+    @property
+    def body_limit_scale(self) -> float:
+        """Body mode: the factor ``alpha`` the last body correction was scaled by (1: none needed)."""
+        return self._body_alpha
 
     @property
     def qdot(self) -> NDArray[np.float64]:
@@ -241,7 +281,8 @@ class Controller:
         return self._k * self.gains.dt
 
     # ------------------------------------------------------------------- step
-    def step(self, q: ArrayLike, x_tip: ArrayLike, J: ArrayLike, kappa: float) -> NDArray[np.float64]:
+    def step(self, q: ArrayLike, x_tip: ArrayLike, J: ArrayLike, kappa: float, phi: float | None = None,
+             length: float | None = None, J_body: ArrayLike | None = None) -> NDArray[np.float64]:
         """One control period (see the class notes for the order of operations).
 
         Parameters
@@ -254,11 +295,20 @@ class Controller:
             Tip Jacobian at ``q``.
         kappa : float
             Measured curvature [1/m].
+        phi, length : float, optional
+            Measured bending-plane angle [rad] and arm length [m] (body mode).
+        J_body : ndarray, shape (N, 3, 6), optional
+            The plant's backbone Jacobians ``d body[k] / d q`` (body mode; any ``N >= 2``).
 
         Returns
         -------
         ndarray, shape (6,)
             The set-points ``q_cmd`` to send (a new array each call).
+
+        Raises
+        ------
+        ParameterError
+            In body mode, when ``phi``, ``length`` or ``J_body`` is missing.
         """
         g = self.gains
         dt = g.dt
@@ -306,6 +356,10 @@ class Controller:
         # (4) redundancy resolution
         lam = g.lambda_
         qdot = resolve(Jl, self._s2, xd, self._z, lam)
+        if self.avoidance == "body":
+            if phi is None or length is None or J_body is None:
+                raise ParameterError("body avoidance needs the plant's phi, length and J_body at every step")
+            qdot = self._body_step(ql, float(kappa), float(phi), float(length), J_body, Jl, qdot, r_g)
         self._qdot = qdot
 
         # (5) null-space targets
@@ -325,3 +379,43 @@ class Controller:
             qc[j] = lo[j] if v < lo[j] else (hi[j] if v > hi[j] else v)
         self._k += 1
         return np.array(qc)
+
+    def _body_step(self, ql: list[float], kappa: float, phi: float, length: float, J_body: ArrayLike,
+                   Jl: Any, qdot0: list[float], r_g: tuple[float, float, float]) -> list[float]:
+        """Step 4b (body mode): the body readings' null-space correction of ``qdot0``."""
+        g = self.gains
+        dt = g.dt
+        self._body_active = []
+        self._body_alpha = 1.0
+        assert self.body_sensor is not None
+        readings = self.body_sensor.sense(ql[0], ql[1], kappa, phi, length)
+        if not readings:
+            return qdot0
+        s_max = (1.0 - TIP_END) * length
+        rows, errs, used = [], [], []
+        q0 = np.asarray(qdot0)
+        for rd in readings:
+            if rd.s >= s_max:
+                continue  # the tip end: the tip's own sensor acts
+            Ji = jacobian_at(J_body, rd.s / length if length > 0 else 0.0)
+            v = Ji @ q0
+            if self.kind == "mfi":
+                v2 = mfi_turn(rd.r_o, v.tolist(), r_g, g.c, g.r_l, dt, radius=self.clearance_radius)
+                e = np.asarray(v2) - v
+            else:
+                e = np.asarray(efp_force(rd.r_o, g.c_e, g.r_l, self._efp_cap, radius=self.clearance_radius)) * dt
+            if not np.any(e):
+                continue
+            rows.append(Ji)
+            errs.append(e)
+            used.append(rd)
+        if not rows:
+            return qdot0
+        delta = null_space_correction(np.asarray(Jl, dtype=float), self._span, np.vstack(rows),
+                                      np.concatenate(errs))
+        if delta is None:
+            return qdot0
+        alpha = limit_scale(self._q_cmd, qdot0, delta, dt, self._t_lo, self._t_hi)
+        self._body_alpha = alpha
+        self._body_active = used
+        return [qdot0[j] + alpha * float(delta[j]) for j in range(6)]

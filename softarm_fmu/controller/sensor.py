@@ -45,6 +45,11 @@ class Sensor:
             for o in self._obstacles
         )
 
+    @property
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        """The obstacles this sensor sees (within its range)."""
+        return self._obstacles
+
     def sense_xyz(self, x: float, y: float, z: float) -> tuple[float, float, float] | None:
         """``r_o`` for a tip at ``(x, y, z)`` as a tuple of floats, or ``None``.
 
