@@ -716,7 +716,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from softarm_fmu.studies import bench, claims
     from softarm_fmu.fmu.build import build_fmu
     from softarm_fmu.cli import main as softarm
-    from softarm_fmu.fmi.io import load_fmu
+    from softarm_fmu.fmi import load_fmu
 
     t0 = time.perf_counter()
     docs, out = Path(args.docs), Path(args.out)

@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from softarm_fmu.fmu.build import build_fmu
     from softarm_fmu.sim.cosim import simulate
-    from softarm_fmu.fmi.io import load_fmu
+    from softarm_fmu.fmi import load_fmu
     from softarm_fmu.controller.gains import Gains
     from softarm_fmu.sim.run import _default_controller_factory, execute
     from softarm_fmu.world.scenario import load_scenario

@@ -1,17 +1,41 @@
-"""Typed exceptions of softarm-fmu."""
+"""Typed exceptions of softarm-fmu: one class per kind of error.
+
+Each subclasses :class:`SoftArmError` and the builtin a caller would catch for that
+kind (``except KeyError`` still catches an unknown variable, ``except ValueError`` a
+bad parameter), so the messages name the offending value and what was expected.
+
+This module is the bottom of the package: every layer may import it, it imports nothing.
+"""
 from __future__ import annotations
+
+from typing import Any
+
+__all__ = [
+    "SoftArmError",
+    "BuildError",
+    "VariableError",
+    "ScenarioError",
+    "ParameterError",
+    "FMUError",
+    "ValidationError",
+    "RunIncomplete",
+    "RunInterrupted",
+]
 
 
 class SoftArmError(Exception):
     """Base class of all softarm-fmu errors."""
 
 
-class BuildError(SoftArmError):
+class BuildError(SoftArmError, RuntimeError):
     """The FMU could not be compiled or packaged."""
 
 
-class FMUError(SoftArmError):
-    """An FMU call returned an error status (the FMU's log is in the message)."""
+class VariableError(SoftArmError, KeyError):
+    """An FMU or the variable declaration has no variable of that name (or shape, or type)."""
+
+    def __str__(self) -> str:  # KeyError would repr() the message
+        return str(self.args[0]) if self.args else ""
 
 
 class ScenarioError(SoftArmError, ValueError):
@@ -20,3 +44,49 @@ class ScenarioError(SoftArmError, ValueError):
 
 class ParameterError(SoftArmError, ValueError):
     """A controller or plant parameter is unknown or has a bad value."""
+
+
+class ValidationError(SoftArmError, ValueError):
+    """A validation tool rejected an FMU or could not check it."""
+
+
+class FMUError(SoftArmError, RuntimeError):
+    """An FMU call failed, or an FMU file cannot be used.
+
+    Attributes
+    ----------
+    function : str or None
+        The FMI function that failed (``"fmi2DoStep(t=0.1, h=0.02)"``), if any.
+    status : str or None
+        Its status (``"Error"``, ``"Fatal"``, ...), if it returned one.
+    log : str
+        The FMU's most recent log messages, one per line (may be empty).
+    """
+
+    def __init__(self, message: str, *, function: str | None = None, status: str | None = None,
+                 log: str = "") -> None:
+        super().__init__(message)
+        self.function = function
+        self.status = status
+        self.log = log
+
+
+class RunIncomplete(SoftArmError, RuntimeError):
+    """A run ended before its end time; :attr:`partial` holds what was recorded.
+
+    The original error is the ``__cause__`` (``raise RunIncomplete(...) from exc``).
+
+    Attributes
+    ----------
+    partial : object
+        The partial result: a :class:`softarm_fmu.sim.cosim.CosimResult` from the master,
+        a :class:`softarm_fmu.sim.run.RunOutcome` from the scenario runner.
+    """
+
+    def __init__(self, message: str, partial: Any) -> None:
+        super().__init__(message)
+        self.partial = partial
+
+
+class RunInterrupted(RunIncomplete):
+    """The run was interrupted (Ctrl-C / SIGINT); :attr:`partial` holds what was recorded."""

@@ -14,7 +14,7 @@ import pytest
 
 from softarm_fmu.analysis.linearize import discrete_plant, linearize, linearize_fd
 from softarm_fmu.errors import FMUError, ParameterError
-from softarm_fmu.fmi.io import load_fmu
+from softarm_fmu.fmi import load_fmu
 from softarm_fmu.variables import Q_MAX_DEFAULT, Q_MIN_DEFAULT, Q_START_DEFAULT, TAU_DEFAULT
 
 QMIN, QMAX = np.array(Q_MIN_DEFAULT), np.array(Q_MAX_DEFAULT)

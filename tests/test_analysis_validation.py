@@ -103,7 +103,7 @@ def test_delays_measured_in_cosimulation_and_on_the_controller(nominal) -> None:
 
 
 def load(f):
-    from softarm_fmu.fmi.io import load_fmu
+    from softarm_fmu.fmi import load_fmu
 
     return load_fmu(f)
 

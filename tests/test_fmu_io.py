@@ -1,4 +1,4 @@
-"""The fast FMU wrapper (softarm_fmu.fmi.io) against fmpy's own high-level calls."""
+"""The fast FMU wrapper (softarm_fmu.fmi) against fmpy's own high-level calls."""
 from __future__ import annotations
 
 import math
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from softarm_fmu.errors import FMUError, ParameterError
-from softarm_fmu.fmi.io import load_fmu, parse_element_name
+from softarm_fmu.fmi import load_fmu, parse_element_name
 from softarm_fmu.variables import Q_START_DEFAULT, VARIABLES
 
 OUTPUTS = ["q", "x_tip", "J", "kappa", "length", "body"]

@@ -26,7 +26,7 @@ import control as ct
 import numpy as np
 
 from ..errors import FMUError, ParameterError, SoftArmError
-from ..fmi.io import FMUFile, VarRef, load_fmu
+from ..fmi import FMUFile, VarRef, load_fmu
 
 if TYPE_CHECKING:  # pragma: no cover
     from .loops import DiscretePlant

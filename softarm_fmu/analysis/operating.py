@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 import numpy as np
 
 from ..errors import ParameterError, SoftArmError
-from ..fmi.io import FMUFile, load_fmu
+from ..fmi import FMUFile, load_fmu
 from ..controller.gains import Gains
 from .linearize import discrete_plant, linearize
 from .loops import ClosedLoop, DiscretePlant, NullGains, PDGains, closed_loop_matrix

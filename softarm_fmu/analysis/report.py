@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 import numpy as np
 
 from ..errors import SoftArmError
-from ..fmi.io import FMUFile, load_fmu
+from ..fmi import FMUFile, load_fmu
 from ..controller.gains import Gains
 from . import design as design_mod
 from .loops import (DiscretePlant, NullGains, PDGains, closed_loop_matrix, combined_loop, controller_delay_samples,

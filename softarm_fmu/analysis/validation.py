@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Callable, Sequence
 import numpy as np
 
 from ..errors import ParameterError
-from ..fmi.io import FMUFile, load_fmu
+from ..fmi import FMUFile, load_fmu
 from .loops import NullGains, PDGains
 from .operating import LoopModel
 

@@ -33,7 +33,7 @@ from typing import Any, Callable, Mapping, Protocol, Sequence
 import numpy as np
 
 from ..errors import FMUError, ParameterError
-from ..fmi.io import FMUFile, FMUInstance, load_fmu
+from ..fmi import FMUFile, FMUInstance, load_fmu
 from ..variables import by_name
 
 __all__ = [

@@ -44,7 +44,7 @@ import numpy as np
 
 from .cosim import CosimResult, PlantValues, simulate
 from ..errors import FMUError, ParameterError, SoftArmError
-from ..fmi.io import FMUFile, load_fmu
+from ..fmi import FMUFile, load_fmu
 from ..evaluation.metrics import clearances, compute_metrics
 from ..world.scenario import DEFAULT_TOLERANCE
 from ..variables import ACTUATORS
@@ -90,7 +90,7 @@ def parse_params(items: Sequence[str] | Mapping[str, Any] | None) -> tuple[dict[
     -------
     (gains, plant) : tuple of dict
         Gain overrides (for :func:`softarm_fmu.controller.gains.gains_from_overrides`) and plant
-        parameters without the prefix (for :meth:`softarm_fmu.fmi.io.FMUFile.resolve_parameters`).
+        parameters without the prefix (for :meth:`softarm_fmu.fmi.FMUFile.resolve_parameters`).
 
     Raises
     ------

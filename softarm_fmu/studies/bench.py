@@ -69,7 +69,7 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(fmu_path: str, params: list[str]) -> None:
-    from ..fmi.io import load_fmu
+    from ..fmi import load_fmu
 
     _WORKER["fmu"] = load_fmu(fmu_path)
     _WORKER["params"] = params
@@ -413,7 +413,7 @@ def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (),
 def cli_bench(args: argparse.Namespace) -> int:
     """``softarm bench --seeds N --workers K``: write runs.csv, environments.json, summary.json."""
     from ..fmu.build import build_fmu
-    from ..fmi.io import load_fmu
+    from ..fmi import load_fmu
     from ..controller.gains import gains_from_overrides
     from ..sim.run import parse_params
 

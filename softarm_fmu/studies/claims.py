@@ -161,7 +161,7 @@ class RunCache:
         self._out: dict[RunKey, Any] = {}
 
     def _fmu(self, fmi: int) -> Any:
-        from ..fmi.io import load_fmu
+        from ..fmi import load_fmu
 
         if fmi not in (2, 3):
             raise ParameterError(f"FMI version {fmi!r}: expected 2 or 3")

@@ -1,0 +1,304 @@
+"""Co-Simulation instances: one class per FMI version behind one interface.
+
+:class:`FMUInstance` holds what both versions share (the log, the state checks, the
+slow by-name access and the fast preallocated readers and writers);
+:class:`FMU2Instance` and :class:`FMU3Instance` make the version's own calls.  In the
+simulation loop the raw C functions (``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep`` or
+``fmi3GetFloat64``/``fmi3SetFloat64``/``fmi3DoStep``) are called on preallocated ctypes
+arrays, so no Python lists are built per call (see :mod:`softarm_fmu.fmi.transfer`).
+
+Error handling: every FMI call's status is checked; a status worse than ``Warning``
+raises :class:`~softarm_fmu.errors.FMUError` with ``function``, ``status`` and the
+FMU's most recent log messages.
+"""
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from ..errors import FMUError, ParameterError, VariableError
+from . import logging as fmu_log
+from .names import ERROR_STATUS, status_name
+from .transfer import Float64Reader, Float64Writer
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .description import FMUFile, VarRef
+
+__all__ = ["FMUInstance", "FMU2Instance", "FMU3Instance", "instantiate"]
+
+
+class FMUInstance:
+    """One instantiated Co-Simulation slave (FMI 2.0 or 3.0).
+
+    Lifecycle: :func:`instantiate` (or :meth:`FMUFile.instantiate`) -> :meth:`set_parameters`
+    / :meth:`set_float64` -> :meth:`enter_initialization` -> :meth:`exit_initialization`
+    -> loop of :meth:`do_step` with :class:`Float64Reader` / :class:`Float64Writer`
+    -> :meth:`terminate` -> :meth:`free`.
+
+    Attributes
+    ----------
+    fmu : FMUFile
+    messages : collections.deque of (status, category, message)
+        The FMU's log (most recent last, at most 200 entries).
+    """
+
+    fmi_version: int = 0
+    _get: Any
+    _set: Any
+    _step: Any
+
+    def __init__(self, fmu: "FMUFile", instance_name: str = "instance", logging_on: bool = False) -> None:
+        self.fmu = fmu
+        self._sink = fmu_log.LogSink()
+        self.messages = self._sink.messages
+        self._env = fmu_log.register(self._sink)
+        self._terminated = False
+        self._freed = False
+        self.component: Any = None
+        try:
+            self._slave = self._load(instance_name)
+        except Exception as exc:
+            fmu_log.unregister(self._env)
+            raise FMUError(f"cannot load the binary of {fmu.path.name!r}: {exc}",
+                           function="load") from exc
+        self._f = self._slave._functions
+        comp = self._instantiate(instance_name.encode("utf-8"), fmu.model_description.guid.encode("utf-8"),
+                                 bool(logging_on))
+        if not comp:
+            self._slave.freeLibrary()
+            self._freed = True
+            fmu_log.unregister(self._env)
+            raise self._error(f"fmi{self.fmi_version}Instantiate", None)
+        self.component = comp
+        self._bind()
+
+    # ------------------------------------------------------------------ per version
+
+    def _load(self, instance_name: str) -> Any:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _instantiate(self, name: bytes, token: bytes, logging_on: bool) -> Any:  # pragma: no cover
+        raise NotImplementedError
+
+    def _bind(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def enter_initialization(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        """Set up the experiment and enter initialisation mode."""
+        raise NotImplementedError  # pragma: no cover
+
+    def do_step(self, t: float, h: float) -> None:
+        """One communication step from ``t`` of length ``h``; an error status raises :class:`FMUError`."""
+        raise NotImplementedError  # pragma: no cover
+
+    def _transfer_call(self, fn: Any, t: "ctypes.Array[ctypes.c_uint32]", nvr: int,
+                       buf: "ctypes.Array[ctypes.c_double]", nval: int) -> int:  # pragma: no cover
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ helpers
+
+    def log_text(self, last: int = 20) -> str:
+        """The FMU's most recent log messages, one per line."""
+        return self._sink.text(last)
+
+    def _error(self, fname: str, status: int | None) -> FMUError:
+        st = "failed" if status is None else f"returned {status_name(status)}"
+        log = self.log_text()
+        msg = (f"{fname} of {self.fmu.path.name!r} {st}"
+               + (f"; the FMU logged:\n{log}" if log else "; the FMU logged nothing"))
+        return FMUError(msg, function=fname, status=None if status is None else status_name(status), log=log)
+
+    def _describe(self, fname: str, status: int | None) -> str:
+        return str(self._error(fname, status))
+
+    def _check(self, fname: str, status: int) -> None:
+        if status >= ERROR_STATUS:
+            raise self._error(fname, status)
+
+    def _float64(self, name: str) -> "VarRef":
+        ref = self.fmu.variable(name)  # VariableError names the FMU and the variable
+        if ref.type != "Float64":
+            raise VariableError(f"variable {name!r} of {self.fmu.path.name!r} is {ref.type}, expected Float64")
+        return ref
+
+    # ------------------------------------------------------------------ slow path
+
+    def get_float64(self, name: str) -> np.ndarray:
+        """Current value of a Float64 variable (shaped like the variable; a 0-d array for scalars)."""
+        r = self.reader([name])
+        r.read()
+        return r[name].copy()
+
+    def set_float64(self, name: str, values: float | Sequence[float] | np.ndarray) -> None:
+        """Set a whole Float64 variable; a scalar is broadcast to all elements."""
+        ref = self._float64(name)
+        arr = np.broadcast_to(np.asarray(values, dtype=float), (ref.size,)) if np.ndim(values) == 0 \
+            else np.asarray(values, dtype=float).reshape(-1)
+        if arr.size != ref.size:
+            raise ParameterError(f"{name!r} has {ref.size} elements, got {arr.size} values")
+        w = self.writer([name])
+        w.values[:] = arr
+        w.write()
+
+    def set_parameters(self, params: Mapping[str, float | Sequence[float]]) -> None:
+        """Set parameters by name before initialisation (see :meth:`FMUFile.resolve_parameters`).
+
+        Raises
+        ------
+        ParameterError
+            For an unknown name, an index out of range or a bad value (named in the message).
+        """
+        for base, values in self.fmu.resolve_parameters(params).items():
+            self.set_float64(base, values)
+
+    # ------------------------------------------------------------------ fast path
+
+    def reader(self, names: Iterable[str]) -> Float64Reader:
+        """A preallocated reader of several Float64 variables in one FMI call."""
+        return Float64Reader(self, [self._float64(n) for n in names])
+
+    def writer(self, names: Iterable[str]) -> Float64Writer:
+        """A preallocated writer of several Float64 variables in one FMI call."""
+        return Float64Writer(self, [self._float64(n) for n in names])
+
+    def exit_initialization(self) -> None:
+        """Leave initialisation mode (FMI 3.0: into Step Mode, event mode not used)."""
+        fn = f"fmi{self.fmi_version}ExitInitializationMode"
+        self._check(fn, self._f[fn](self.component))
+
+    def terminate(self) -> None:
+        """``fmiXTerminate`` (idempotent)."""
+        if self._terminated or self.component is None:
+            return
+        self._terminated = True
+        fn = f"fmi{self.fmi_version}Terminate"
+        self._check(fn, self._f[fn](self.component))
+
+    def free(self) -> None:
+        """Free the instance and unload the library (idempotent, never raises)."""
+        if self._freed:
+            return
+        self._freed = True
+        try:
+            if self.component is not None:
+                self._f[f"fmi{self.fmi_version}FreeInstance"](self.component)
+        finally:
+            self.component = None
+            try:
+                self._slave.freeLibrary()
+            finally:
+                fmu_log.unregister(self._env)
+
+    def __enter__(self) -> "FMUInstance":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.free()
+
+
+class FMU2Instance(FMUInstance):
+    """An FMI 2.0 Co-Simulation slave."""
+
+    fmi_version = 2
+    get_name = "fmi2GetReal"
+    set_name = "fmi2SetReal"
+
+    def _load(self, instance_name: str) -> Any:
+        from fmpy.fmi2 import FMU2Slave
+
+        md = self.fmu.model_description
+        return FMU2Slave(guid=md.guid, unzipDirectory=str(self.fmu.unzipdir),
+                         modelIdentifier=self.fmu.model_identifier, instanceName=instance_name)
+
+    def _instantiate(self, name: bytes, token: bytes, logging_on: bool) -> Any:
+        self._callbacks = fmu_log.fmi2_callbacks(self._env)
+        res = (Path(self.fmu.unzipdir) / "resources").as_uri().encode("utf-8")
+        return self._f["fmi2Instantiate"](name, 1, token, res, ctypes.byref(self._callbacks), 0,
+                                          1 if logging_on else 0)
+
+    def _bind(self) -> None:
+        self._get = self._f["fmi2GetReal"]
+        self._set = self._f["fmi2SetReal"]
+        self._step = self._f["fmi2DoStep"]
+
+    def _transfer_call(self, fn: Any, vrs: Any, nvr: int, buf: Any, nval: int) -> int:
+        return fn(self.component, vrs, nvr, buf)
+
+    def enter_initialization(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        """``fmi2SetupExperiment`` + ``fmi2EnterInitializationMode``."""
+        f = self._f
+        self._check("fmi2SetupExperiment",
+                    f["fmi2SetupExperiment"](self.component, 0, 0.0, float(start_time),
+                                             0 if stop_time is None else 1,
+                                             0.0 if stop_time is None else float(stop_time)))
+        self._check("fmi2EnterInitializationMode", f["fmi2EnterInitializationMode"](self.component))
+
+    def do_step(self, t: float, h: float) -> None:
+        """``fmi2DoStep``; a status worse than Warning raises :class:`FMUError`."""
+        st = self._step(self.component, t, h, 1)
+        if st >= ERROR_STATUS:
+            raise self._error(f"fmi2DoStep(t={t:.6g}, h={h:.6g})", st)
+
+
+class FMU3Instance(FMUInstance):
+    """An FMI 3.0 Co-Simulation instance (event mode not used)."""
+
+    fmi_version = 3
+    get_name = "fmi3GetFloat64"
+    set_name = "fmi3SetFloat64"
+
+    def _load(self, instance_name: str) -> Any:
+        from fmpy.fmi3 import FMU3Slave
+
+        md = self.fmu.model_description
+        return FMU3Slave(guid=md.guid, unzipDirectory=str(self.fmu.unzipdir),
+                         modelIdentifier=self.fmu.model_identifier, instanceName=instance_name)
+
+    def _instantiate(self, name: bytes, token: bytes, logging_on: bool) -> Any:
+        from fmpy.fmi3 import fmi3IntermediateUpdateCallback, fmi3ValueReference
+
+        self._intermediate = fmi3IntermediateUpdateCallback()
+        self._req = (fmi3ValueReference * 0)()
+        res = (str(Path(self.fmu.unzipdir) / "resources") + "/").encode("utf-8")
+        return self._f["fmi3InstantiateCoSimulation"](name, token, res, False, logging_on, False, False,
+                                                      self._req, 0, self._env, fmu_log.fmi3_logger(),
+                                                      self._intermediate)
+
+    def _bind(self) -> None:
+        from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+
+        self._get = self._f["fmi3GetFloat64"]
+        self._set = self._f["fmi3SetFloat64"]
+        self._step = self._f["fmi3DoStep"]
+        self._ev = fmi3Boolean()
+        self._term = fmi3Boolean()
+        self._early = fmi3Boolean()
+        self._last = fmi3Float64()
+        self._step_refs = tuple(ctypes.byref(x) for x in (self._ev, self._term, self._early, self._last))
+
+    def _transfer_call(self, fn: Any, vrs: Any, nvr: int, buf: Any, nval: int) -> int:
+        return fn(self.component, vrs, nvr, buf, nval)
+
+    def enter_initialization(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        """``fmi3EnterInitializationMode`` (no tolerance)."""
+        self._check("fmi3EnterInitializationMode",
+                    self._f["fmi3EnterInitializationMode"](self.component, False, 0.0, float(start_time),
+                                                           stop_time is not None,
+                                                           0.0 if stop_time is None else float(stop_time)))
+
+    def do_step(self, t: float, h: float) -> None:
+        """``fmi3DoStep``; an error status, or the FMU asking to terminate, raises :class:`FMUError`."""
+        st = self._step(self.component, t, h, True, *self._step_refs)
+        if st >= ERROR_STATUS:
+            raise self._error(f"fmi3DoStep(t={t:.6g}, h={h:.6g})", st)
+        if self._term.value:
+            raise self._error(f"fmi3DoStep(t={t:.6g}) asked to terminate", st)
+
+
+def instantiate(fmu: "FMUFile", instance_name: str = "instance", logging_on: bool = False) -> FMUInstance:
+    """A Co-Simulation instance of ``fmu`` of the class for its FMI version."""
+    cls = FMU2Instance if fmu.fmi_version == 2 else FMU3Instance
+    return cls(fmu, instance_name, logging_on)
