@@ -1,0 +1,548 @@
+"""Clearance of the arm's constant-curvature backbone (and of its tube) to the obstacles.
+
+The backbone is the arc of ``fmu_src/SoftArm/model.c`` (``arm_point``): base
+``b = (bx, by, 0)`` on the floor, arm pointing up (+z) at ``s = 0``, bending in
+the vertical plane through ``e = (cos phi, sin phi, 0)`` with curvature
+``kappa >= 0``; with ``theta = kappa s``,
+
+.. math::
+
+    p(s) = b + e \\, \\frac{1 - \\cos\\theta}{\\kappa} + e_z \\, \\frac{\\sin\\theta}{\\kappa}
+         = b + (k_x s^2 g_1, k_y s^2 g_1, s g_2),\\quad
+    g_1 = \\frac{1-\\cos\\theta}{\\theta^2},\\ g_2 = \\frac{\\sin\\theta}{\\theta},
+
+``(k_x, k_y) = kappa (cos phi, sin phi)``, for ``0 <= s <= l``, written with
+``g1, g2`` so that it is exact and smooth at ``kappa = 0`` (a vertical segment).
+``s`` is arc length (``|p'(s)| = 1``) and ``|p''(s)| = kappa``.  The FMU's
+``body`` output holds ``p(l i / 10)``, i = 0..10 (:func:`body_points`).
+
+For each configuration and obstacle the kernels return the minimum over the arc
+of the obstacle's signed distance (negative inside a solid), the arc length
+``s*`` where it is attained, the arc point ``p(s*)`` and the obstacle's
+closest (surface) point to it, ``obstacle_point`` (so ``obstacle_point -
+point`` is the vector from the body to the obstacle).  The tube of radius ``r``
+about the arc (the whole arm) has clearance ``distance - r`` with the same
+``s*`` and points (``radius=`` argument, :func:`tube_clearances`).
+
+Exactness
+---------
+*Sphere* (closed form).  In the arc's plane, with ``w = c - b`` the sphere
+centre relative to the base, ``x' = w . e``, ``z' = w_z``, the angle of the
+centre seen from the circle's centre ``b + e / kappa``, measured like
+``theta``, is ``alpha = atan2(kappa z', 1 - kappa x')``.  The squared distance
+to the circle is ``h^2 + rho^2 + R^2 - 2 R rho cos(theta - alpha)`` (``R = 1 /
+kappa``, ``rho`` the in-plane and ``h`` the out-of-plane offset of the centre),
+increasing in the angular distance ``|theta - alpha|`` (mod 2 pi), so the closest arc point is at
+``theta = alpha`` (or ``alpha + 2 pi``) if that lies in ``[0, kappa l]`` and
+otherwise at the arc end nearer in angle, i.e. the nearer of ``p(0)``,
+``p(l)`` (compared by their actual distances).  ``s* = alpha / kappa`` tends
+to ``z'`` as ``kappa -> 0`` (the projection onto the straight segment), which
+is used at ``kappa = 0``: the result is continuous in ``kappa``.
+
+*Rectangle (plate), Box and any other Obstacle* (sampling + refinement, with a
+proven bound).  ``f(s) = sd(p(s))`` is 1-Lipschitz in ``s`` (``sd`` is
+1-Lipschitz in space and ``|p'| = 1``).  With ``n`` samples ``s_j = j h``,
+``h = l / (n - 1)``, every ``s`` is within ``h / 2`` of a sample, so the
+sampled minimum exceeds the true minimum by at most ``h / 2``; more sharply,
+on ``[s_j, s_j+1]`` ``f >= (f_j + f_j+1 - h) / 2``, and ``bound`` reports
+``distance - min_j (f_j + f_j+1 - h) / 2`` (clipped at 0, always ``<= h/2``).
+The ``n_brackets`` lowest sampled local minima are then refined by a
+vectorised golden-section search on the bracketing triple
+``(s_j-1, s_j, s_j+1)``, which keeps ``f(x) <= f(a), f(b)`` and so always
+contains a local minimiser; it stops when ``b - a <= tol``, so the returned
+point is within ``tol`` of a local minimiser and (Lipschitz) its value within
+``tol`` of that local minimum.  The returned distance is ``f`` evaluated at an
+actual arc point and never above the sampled minimum, hence always
+
+    ``true_min <= distance <= true_min + bound``,  ``bound <= h / 2``,
+
+and ``distance`` equals the true minimum to ``tol`` (1e-10 m) whenever the
+global minimiser lies in a refined bracket on which ``f`` has a single local
+minimum.  Sharper: for a convex obstacle (all three types) ``sd`` is convex
+and 1-Lipschitz, so ``f(s) + kappa s^2 / 2`` is convex (second differences
+of ``f`` are ``>= -kappa``); at any local minimiser ``s0`` this gives
+``f(t) >= f(s0) - kappa (t - s0)^2 / 2``, so even a second local minimum
+inside the same bracket (width ``2h``) can be lower by at most
+``2 kappa h^2``.  Measured against brute force (1e5 samples + refinement),
+the refined results agree to ~1e-12 m (tests/test_clearance.py).
+
+All functions broadcast the configuration arguments ``bx, by, kappa, phi, l``
+(any common shape ``S``, e.g. ``(T,)`` for a recording) and return arrays of
+shape ``S`` (one obstacle) or ``S + (M,)`` (a list of ``M`` obstacles).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ParameterError
+from .obstacles import Box, Obstacle, Rectangle, Sphere
+
+__all__ = [
+    "Clearance", "arc_points", "body_points", "arc_clearance", "arc_clearances",
+    "tube_clearances", "min_tube_clearance", "local_clearances", "local_contacts",
+]
+
+_TWO_PI = 2.0 * math.pi
+_GOLD = 0.38196601125010515  # (3 - sqrt 5) / 2
+_KAPPA_TINY = 1e-100  # below: s* of the sphere kernel is the straight-segment projection z'
+
+Floats = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """Closest approach of arc(s) to obstacle(s); every field has the query's shape.
+
+    Attributes
+    ----------
+    distance : ndarray, shape S (or S + (M,))
+        Minimum over the arc of the obstacle's signed distance, minus ``radius``
+        (the tube clearance); negative = penetration [m].
+    s : ndarray
+        Arc length of the closest arc point [m], ``0 <= s <= l``.
+    point : ndarray, shape ... + (3,)
+        Closest point on the arc (backbone), ``p(s)``.
+    obstacle_point : ndarray, shape ... + (3,)
+        The obstacle's closest surface point to ``point``; ``obstacle_point -
+        point`` is the vector from the body to the obstacle.
+    bound : ndarray
+        Proven bound: the exact minimum lies in ``[distance - bound, distance]``
+        (0 for spheres, ``<= h / 2`` for sampled obstacles).
+    """
+
+    distance: Floats
+    s: Floats
+    point: Floats
+    obstacle_point: Floats
+    bound: Floats
+
+    @property
+    def vector(self) -> Floats:
+        """``obstacle_point - point``, from the body to the obstacle."""
+        return self.obstacle_point - self.point
+
+
+# -- configurations and arc points -------------------------------------------
+
+def _configs(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
+             l: ArrayLike) -> tuple[tuple[int, ...], list[Floats]]:
+    arrs = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (bx, by, kappa, phi, l)))
+    for name, a in zip(("bx", "by", "kappa", "phi", "l"), arrs):
+        if not np.all(np.isfinite(a)):
+            raise ParameterError(f"{name} must be finite, got {a!r}")
+    if np.any(arrs[2] < 0):
+        raise ParameterError(f"kappa must be >= 0, got min {arrs[2].min()!r}")
+    if np.any(arrs[4] < 0):
+        raise ParameterError(f"l must be >= 0, got min {arrs[4].min()!r}")
+    shape = arrs[0].shape
+    return shape, [a.reshape(-1) for a in arrs]
+
+
+def _arc_xyz(bx: Floats, by: Floats, kappa: Floats, cphi: Floats, sphi: Floats,
+             s: Floats) -> tuple[Floats, Floats, Floats]:
+    """Coordinates of ``p(s)`` (broadcasting), the formula of model.c ``arm_point``."""
+    # with psi = theta / 2: (1 - cos theta) / kappa = 2 sin^2 psi / kappa and
+    # sin theta / kappa = 2 sin psi cos psi / kappa; kappa -> 0: (0, s)
+    tiny = kappa < _KAPPA_TINY
+    k = np.where(tiny, 1.0, kappa)
+    psi = 0.5 * k * s
+    sp, cp = np.sin(psi), np.cos(psi)
+    two_sp_k = 2.0 * sp / k
+    r = np.where(tiny, 0.0, two_sp_k * sp)
+    z = np.where(tiny, s, two_sp_k * cp)
+    return bx + r * cphi, by + r * sphi, z
+
+
+def arc_points(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
+               s: ArrayLike) -> Floats:
+    """Backbone points ``p(s)`` in the world frame.
+
+    Parameters
+    ----------
+    bx, by : array_like
+        Base position [m] (the base is at height 0).
+    kappa : array_like
+        Curvature [1/m], ``>= 0``.
+    phi : array_like
+        Bending-plane angle [rad].
+    s : array_like
+        Arc length(s) [m]; all arguments broadcast together.
+
+    Returns
+    -------
+    ndarray, shape ``broadcast + (3,)``
+    """
+    a = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (bx, by, kappa, phi, s)))
+    x, y, z = _arc_xyz(a[0], a[1], a[2], np.cos(a[3]), np.sin(a[3]), a[4])
+    return np.stack([x, y, z], axis=-1)
+
+
+def body_points(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike, l: ArrayLike,
+                n: int = 11) -> Floats:
+    """The FMU's ``body``: ``p(l k / (n - 1))``, k = 0..n-1, shape ``S + (n, 3)``."""
+    frac = np.arange(n) / (n - 1)
+    b = [np.asarray(x, dtype=float)[..., None] for x in (bx, by, kappa, phi)]
+    return arc_points(*b, np.asarray(l, dtype=float)[..., None] * frac)
+
+
+# -- signed-distance kernels on coordinate arrays ----------------------------
+
+SdFn = Callable[[Floats, Floats, Floats], Floats]
+
+
+def _sd_kernel(ob: Obstacle) -> SdFn:
+    """``(X, Y, Z) -> sd`` for coordinate arrays of any shape (same values as
+    ``ob.signed_distance``, without stacking into (..., 3))."""
+    if isinstance(ob, Rectangle):
+        cx, cy, cz = (float(v) for v in ob.center)
+        ux, uy, uz = (float(v) for v in ob.u)
+        vx, vy, vz = (float(v) for v in ob.v)
+        nx, ny, nz = (float(v) for v in ob.normal)
+        ha, hb = 0.5 * float(ob.size[0]), 0.5 * float(ob.size[1])
+
+        def sd_rect(X: Floats, Y: Floats, Z: Floats) -> Floats:
+            dx, dy, dz = X - cx, Y - cy, Z - cz
+            ea = np.maximum(np.abs(dx * ux + dy * uy + dz * uz) - ha, 0.0)
+            eb = np.maximum(np.abs(dx * vx + dy * vy + dz * vz) - hb, 0.0)
+            w = dx * nx + dy * ny + dz * nz
+            return np.sqrt(ea * ea + eb * eb + w * w)
+
+        return sd_rect
+    if isinstance(ob, Box):
+        cx, cy, cz = (float(v) for v in ob.center)
+        hx, hy, hz = (0.5 * float(v) for v in ob.size)
+
+        def sd_box(X: Floats, Y: Floats, Z: Floats) -> Floats:
+            dx, dy, dz = np.abs(X - cx) - hx, np.abs(Y - cy) - hy, np.abs(Z - cz) - hz
+            ox, oy, oz = np.maximum(dx, 0.0), np.maximum(dy, 0.0), np.maximum(dz, 0.0)
+            inside = np.minimum(np.maximum(np.maximum(dx, dy), dz), 0.0)
+            return np.sqrt(ox * ox + oy * oy + oz * oz) + inside
+
+        return sd_box
+
+    def sd_generic(X: Floats, Y: Floats, Z: Floats) -> Floats:
+        return np.asarray(ob.signed_distance(np.stack([X, Y, Z], axis=-1)), dtype=float)
+
+    return sd_generic
+
+
+# -- per-obstacle kernels on flat configuration arrays (P,) -----------------
+
+def _sphere_min(c: Floats, rad: float, bx: Floats, by: Floats, kappa: Floats, phi: Floats,
+                l: Floats) -> tuple[Floats, Floats, Floats, Floats, Floats]:
+    """Closed form: s*, distance, point coordinates of the arc closest to sphere (c, rad)."""
+    cphi, sphi = np.cos(phi), np.sin(phi)
+    wx, wy, wz = c[0] - bx, c[1] - by, c[2]
+    xp = wx * cphi + wy * sphi          # along e
+    zp = wz + 0.0 * bx                  # along e_z (broadcast to (P,))
+    th_end = kappa * l
+    alpha = np.arctan2(kappa * zp, 1.0 - kappa * xp)
+    tiny = kappa < _KAPPA_TINY
+    ksafe = np.where(tiny, 1.0, kappa)
+    s_a = np.where(tiny, zp, alpha / ksafe)
+    s_b = np.where(tiny, np.inf, (alpha + _TWO_PI) / ksafe)
+    in_a = (alpha >= 0.0) & (s_a <= l) & (s_a >= 0.0)
+    in_b = (alpha < 0.0) & (alpha + _TWO_PI <= th_end) & ~tiny
+    # ends: compared by their actual distances (robust as kappa -> 0)
+    x0, y0, z0 = bx, by, 0.0 * bx
+    x1, y1, z1 = _arc_xyz(bx, by, kappa, cphi, sphi, l)
+    d0 = (x0 - c[0]) ** 2 + (y0 - c[1]) ** 2 + (z0 - c[2]) ** 2
+    d1 = (x1 - c[0]) ** 2 + (y1 - c[1]) ** 2 + (z1 - c[2]) ** 2
+    s_end = np.where(d1 < d0, l, 0.0)
+    s = np.where(in_a, s_a, np.where(in_b, s_b, s_end))
+    s = np.clip(s, 0.0, l)
+    x, y, z = _arc_xyz(bx, by, kappa, cphi, sphi, s)
+    dist = np.sqrt((x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2) - rad
+    return s, dist, x, y, z
+
+
+def _refine_triples(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats, sphi: Floats,
+                    a: Floats, x: Floats, b: Floats, fa: Floats, fx: Floats, fb: Floats,
+                    tol: float, max_iter: int = 200) -> tuple[Floats, Floats]:
+    """Vectorised Brent-type bounded minimiser on bracketing triples (1-D arrays).
+
+    Keeps ``a <= x <= b`` with ``f(x) <= f(a), f(b)`` (so ``[a, b]`` always
+    holds a local minimiser) and stops when ``b - a <= tol``.  Each step is a
+    parabolic step through ``(a, x, b)`` if it falls inside the bracket and is
+    shorter than half the step before last, else a golden-section step into
+    the larger part; steps are at least ``tol / 4`` long so that the bracket
+    closes from both sides; a bracket that has not halved within three steps
+    takes a golden step.  Converged triples leave the working set.
+
+    Returns
+    -------
+    x, f(x) : ndarray
+    """
+    x_out, f_out = x.copy(), fx.copy()
+    idx = np.arange(x.size)
+    delta = 0.25 * tol
+    e_prev = b - a  # step before last
+    d_last = b - a
+    w_mark = b - a  # bracket width at the last check (every 3rd step)
+    for it in range(max_iter):
+        keep = b - a > tol
+        if not keep.all():
+            done = ~keep
+            x_out[idx[done]], f_out[idx[done]] = x[done], fx[done]
+            idx, a, x, b, fa, fx, fb, e_prev, d_last, w_mark, bx, by, kappa, cphi, sphi = (
+                v[keep] for v in (idx, a, x, b, fa, fx, fb, e_prev, d_last, w_mark,
+                                  bx, by, kappa, cphi, sphi))
+            if idx.size == 0:
+                break
+        # safeguard: a bracket that did not halve in 3 steps takes a golden step
+        force = np.zeros(idx.size, dtype=bool)
+        if it % 3 == 2:
+            force = (b - a) > 0.5 * w_mark
+            w_mark = b - a
+        xa, xb = x - a, x - b
+        num = xa * xa * (fx - fb) - xb * xb * (fx - fa)
+        den = 2.0 * (xa * (fx - fb) - xb * (fx - fa))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = -num / den
+        right = (b - x) >= (x - a)
+        u_par = x + step
+        use_par = (~force & np.isfinite(step) & (np.abs(step) < 0.5 * np.abs(e_prev))
+                   & (u_par > a + delta) & (u_par < b - delta))
+        step = np.where(use_par, step, np.where(right, _GOLD * (b - x), -_GOLD * (x - a)))
+        step = np.where(np.abs(step) < delta, np.where(right, delta, -delta), step)
+        e_prev = np.where(use_par, d_last, np.where(right, b - x, x - a))
+        d_last = step
+        u = x + step
+        fu = f(*_arc_xyz(bx, by, kappa, cphi, sphi, u))
+        better = fu < fx
+        hi = u > x
+        # better: (x, u, b) or (a, u, x); worse: (a, x, u) or (u, x, b)
+        to_a = np.where(better, hi, ~hi)      # the bracket's left end moves
+        a_new = np.where(to_a, np.where(better, x, u), a)
+        fa = np.where(to_a, np.where(better, fx, fu), fa)
+        b = np.where(~to_a, np.where(better, x, u), b)
+        fb = np.where(~to_a, np.where(better, fx, fu), fb)
+        a = a_new
+        x = np.where(better, u, x)
+        fx = np.where(better, fu, fx)
+    else:
+        x_out[idx], f_out[idx] = x, fx
+    return x_out, f_out
+
+
+def _sampled_min(f: SdFn, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floats,
+                 n_samples: int, n_brackets: int, tol: float) -> tuple[Floats, Floats, Floats]:
+    """Sampling + golden refinement (see module docstring): s*, distance, bound."""
+    cphi, sphi = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    B = [bx[:, None], by[:, None], kappa[:, None]]
+    h = l / (n_samples - 1)
+    grid = l[:, None] * (np.arange(n_samples) / (n_samples - 1))          # (P, n)
+    fj = f(*_arc_xyz(*B, cphi, sphi, grid))                                 # (P, n)
+    # Lipschitz lower bound over every sample interval
+    lb = 0.5 * (fj[:, :-1] + fj[:, 1:] - h[:, None]).min(axis=1) if n_samples > 1 else fj[:, 0]
+    # sampled local minima (ends have one neighbour), the n_brackets lowest
+    pad = np.pad(fj, ((0, 0), (1, 1)), constant_values=np.inf)
+    is_min = (fj <= pad[:, :-2]) & (fj <= pad[:, 2:])
+    k = min(n_brackets, n_samples)
+    key = np.where(is_min, fj, np.inf)
+    j = np.argsort(key, axis=1, kind="stable")[:, :k]                      # (P, k)
+    valid = np.isfinite(np.take_along_axis(key, j, axis=1))
+    valid[:, 0] = True                                                      # the global sampled min
+    jm, jp = np.maximum(j - 1, 0), np.minimum(j + 1, n_samples - 1)
+    fx = np.take_along_axis(fj, j, axis=1)
+    # a bracket's points are within h of its sample s_j, so (1-Lipschitz) it cannot
+    # go below f_j - h: skip brackets that cannot beat the best sample
+    valid &= fx - h[:, None] <= fx[:, :1]
+    rows, cols = np.nonzero(valid)
+    hr = h[rows]
+    jr, jmr, jpr = j[rows, cols], jm[rows, cols], jp[rows, cols]
+    xr, fr = _refine_triples(
+        f, bx[rows], by[rows], kappa[rows], cphi[rows, 0], sphi[rows, 0],
+        jmr * hr, jr * hr, jpr * hr, fj[rows, jmr], fx[rows, cols], fj[rows, jpr], tol)
+    x = np.zeros_like(fx)
+    fx = np.full_like(fx, np.inf)
+    x[rows, cols], fx[rows, cols] = xr, fr
+    best = np.argmin(fx, axis=1)[:, None]
+    s = np.take_along_axis(x, best, axis=1)[:, 0]
+    d = np.take_along_axis(fx, best, axis=1)[:, 0]
+    bound = np.maximum(d - lb, 0.0)
+    return s, d, bound
+
+
+def _one_obstacle(ob: Obstacle, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floats,
+                  n_samples: int, n_brackets: int, tol: float
+                  ) -> tuple[Floats, Floats, Floats, Floats, Floats]:
+    """(distance, s, point (P, 3), obstacle_point (P, 3), bound) for flat configs."""
+    if isinstance(ob, Sphere):
+        s, d, x, y, z = _sphere_min(ob.center, ob.radius, bx, by, kappa, phi, l)
+        bound = np.zeros_like(d)
+        pt = np.stack([x, y, z], axis=-1)
+    else:
+        s, d, bound = _sampled_min(_sd_kernel(ob), bx, by, kappa, phi, l,
+                                   n_samples, n_brackets, tol)
+        pt = np.stack(_arc_xyz(bx, by, kappa, np.cos(phi), np.sin(phi), s), axis=-1)
+    return d, s, pt, np.asarray(ob.closest_point(pt), dtype=float).reshape(pt.shape), bound
+
+
+def _check_opts(n_samples: int, n_brackets: int, tol: float) -> None:
+    if int(n_samples) != n_samples or n_samples < 2:
+        raise ParameterError(f"n_samples must be an integer >= 2, got {n_samples!r}")
+    if int(n_brackets) != n_brackets or n_brackets < 1:
+        raise ParameterError(f"n_brackets must be an integer >= 1, got {n_brackets!r}")
+    if not (math.isfinite(tol) and tol > 0):
+        raise ParameterError(f"tol must be a positive number, got {tol!r}")
+
+
+# -- public API ---------------------------------------------------------------
+
+def arc_clearance(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike, l: ArrayLike,
+                  obstacle: Obstacle, *, radius: float = 0.0, n_samples: int = 33,
+                  n_brackets: int = 2, tol: float = 1e-10) -> Clearance:
+    """Closest approach of the arc (or, with ``radius``, of the tube) to one obstacle.
+
+    Parameters
+    ----------
+    bx, by, kappa, phi, l : array_like
+        Configurations (broadcast to a common shape ``S``): base position [m],
+        curvature [1/m] (``>= 0``), bending-plane angle [rad], length [m].
+    obstacle : Obstacle
+        A :class:`Sphere` (closed form), :class:`Rectangle`, :class:`Box` or
+        any other :class:`Obstacle` (sampling + refinement).
+    radius : float
+        Tube radius subtracted from the distance (0: the backbone curve).
+    n_samples : int
+        Samples along the arc for non-spherical obstacles (spacing
+        ``h = l / (n_samples - 1)``, proven bound ``h / 2``).
+    n_brackets : int
+        Number of sampled local minima refined.
+    tol : float
+        Width [m] of the final golden-section bracket (error in ``s`` and,
+        by 1-Lipschitz continuity, in the distance of the refined minimum).
+
+    Returns
+    -------
+    Clearance
+        Fields of shape ``S`` (points ``S + (3,)``).
+    """
+    _check_opts(n_samples, n_brackets, tol)
+    shape, (bx_, by_, k_, p_, l_) = _configs(bx, by, kappa, phi, l)
+    d, s, pt, op, bound = _one_obstacle(obstacle, bx_, by_, k_, p_, l_,
+                                        n_samples, n_brackets, tol)
+    return Clearance(distance=(d - radius).reshape(shape), s=s.reshape(shape),
+                     point=pt.reshape(shape + (3,)), obstacle_point=op.reshape(shape + (3,)),
+                     bound=bound.reshape(shape))
+
+
+def arc_clearances(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike, l: ArrayLike,
+                   obstacles: Sequence[Obstacle], *, radius: float = 0.0, n_samples: int = 33,
+                   n_brackets: int = 2, tol: float = 1e-10) -> Clearance:
+    """:func:`arc_clearance` for every obstacle: fields of shape ``S + (M,)``
+    (points ``S + (M, 3)``), ``M = len(obstacles)``; e.g. ``S = (T,)`` for a
+    recording of ``T`` samples."""
+    _check_opts(n_samples, n_brackets, tol)
+    shape, cfg = _configs(bx, by, kappa, phi, l)
+    P, M = cfg[0].shape[0], len(obstacles)
+    d = np.empty((P, M))
+    s = np.empty((P, M))
+    bound = np.empty((P, M))
+    pt = np.empty((P, M, 3))
+    op = np.empty((P, M, 3))
+    for m, ob in enumerate(obstacles):
+        d[:, m], s[:, m], pt[:, m], op[:, m], bound[:, m] = _one_obstacle(
+            ob, *cfg, n_samples, n_brackets, tol)
+    return Clearance(distance=(d - radius).reshape(shape + (M,)), s=s.reshape(shape + (M,)),
+                     point=pt.reshape(shape + (M, 3)), obstacle_point=op.reshape(shape + (M, 3)),
+                     bound=bound.reshape(shape + (M,)))
+
+
+def tube_clearances(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike, l: ArrayLike,
+                    obstacles: Sequence[Obstacle], r: float, **options: float) -> Clearance:
+    """Whole-arm clearance: :func:`arc_clearances` with ``radius = r`` (arm radius [m])."""
+    if not (math.isfinite(r) and r >= 0):
+        raise ParameterError(f"tube radius r must be a number >= 0, got {r!r}")
+    return arc_clearances(bx, by, kappa, phi, l, obstacles, radius=r, **options)  # type: ignore[arg-type]
+
+
+def min_tube_clearance(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
+                       l: ArrayLike, obstacles: Sequence[Obstacle], r: float,
+                       **options: float) -> tuple[Floats, NDArray[np.intp]]:
+    """Smallest tube clearance over the obstacles and the index of that obstacle.
+
+    Returns
+    -------
+    distance : ndarray, shape S (``+inf`` if there are no obstacles)
+    index : ndarray of int, shape S (-1 if there are no obstacles)
+    """
+    if len(obstacles) == 0:
+        shape = np.broadcast_shapes(*(np.shape(a) for a in (bx, by, kappa, phi, l)))
+        return np.full(shape, np.inf), np.full(shape, -1, dtype=np.intp)
+    c = tube_clearances(bx, by, kappa, phi, l, obstacles, r, **options)
+    idx = np.argmin(c.distance, axis=-1)
+    return np.take_along_axis(c.distance, idx[..., None], axis=-1)[..., 0], idx
+
+
+def local_clearances(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
+                     l: ArrayLike, obstacles: Sequence[Obstacle], r_l: float, *,
+                     n_samples: int = 33, n_brackets: int = 2,
+                     tol: float = 1e-10) -> tuple[Clearance, NDArray[np.bool_]]:
+    """Sensor query: only obstacles whose arc (backbone) distance is ``< r_l``.
+
+    An obstacle is first rejected if the arc's exact (closed-form) distance to
+    its bounding sphere is ``>= r_l`` (the obstacle lies inside that sphere, so
+    it is at least as far); the survivors are evaluated exactly and kept if
+    ``distance < r_l`` (strict, as :class:`~softarm_fmu.controller.sensor.Sensor`).
+
+    Returns
+    -------
+    clearance : Clearance
+        Shape ``S + (M,)``; NaN wherever the obstacle is not in range (nothing
+        beyond ``r_l`` is known).
+    in_range : ndarray of bool, shape ``S + (M,)``
+    """
+    if not (math.isfinite(r_l) and r_l > 0):
+        raise ParameterError(f"sensor range r_l must be a positive number, got {r_l!r}")
+    _check_opts(n_samples, n_brackets, tol)
+    shape, cfg = _configs(bx, by, kappa, phi, l)
+    P, M = cfg[0].shape[0], len(obstacles)
+    d = np.full((P, M), np.nan)
+    s = np.full((P, M), np.nan)
+    bound = np.full((P, M), np.nan)
+    pt = np.full((P, M, 3), np.nan)
+    op = np.full((P, M, 3), np.nan)
+    ok = np.zeros((P, M), dtype=bool)
+    for m, ob in enumerate(obstacles):
+        _, lower, *_ = _sphere_min(np.asarray(ob.center, float), ob.bounding_radius, *cfg)
+        cand = np.flatnonzero(lower < r_l)
+        if cand.size == 0:
+            continue
+        sub = [a[cand] for a in cfg]
+        dm, sm, pm, om, bm = _one_obstacle(ob, *sub, n_samples, n_brackets, tol)
+        keep = dm < r_l
+        rows = cand[keep]
+        d[rows, m], s[rows, m], bound[rows, m] = dm[keep], sm[keep], bm[keep]
+        pt[rows, m], op[rows, m] = pm[keep], om[keep]
+        ok[rows, m] = True
+    c = Clearance(distance=d.reshape(shape + (M,)), s=s.reshape(shape + (M,)),
+                  point=pt.reshape(shape + (M, 3)), obstacle_point=op.reshape(shape + (M, 3)),
+                  bound=bound.reshape(shape + (M,)))
+    return c, ok.reshape(shape + (M,))
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One obstacle in range of the arc (see :func:`local_contacts`)."""
+
+    index: int
+    distance: float
+    s: float
+    point: Floats
+    obstacle_point: Floats
+
+
+def local_contacts(bx: float, by: float, kappa: float, phi: float, l: float,
+                   obstacles: Sequence[Obstacle], r_l: float, **options: float) -> list[Contact]:
+    """For one configuration: the obstacles with arc distance ``< r_l``, nearest first."""
+    c, ok = local_clearances(bx, by, kappa, phi, l, obstacles, r_l, **options)  # type: ignore[arg-type]
+    out = [Contact(int(m), float(c.distance[m]), float(c.s[m]), c.point[m].copy(),
+                   c.obstacle_point[m].copy()) for m in np.flatnonzero(ok)]
+    return sorted(out, key=lambda k: k.distance)

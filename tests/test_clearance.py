@@ -1,0 +1,242 @@
+"""Arc / tube clearance kernels (softarm_fmu.world.clearance).
+
+Checked against brute force (1e5 points along the arc with the obstacles' own
+signed distances, its best point then refined by scipy's bounded minimiser),
+against constructed cases with known answers (ends, interior, touching,
+penetrating, straight and near-straight arcs), batch against a scalar loop,
+and the arc parametrisation against the FMU's ``body`` output.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.optimize import minimize_scalar
+
+from softarm_fmu.world.clearance import (arc_clearance, arc_clearances, arc_points, body_points,
+                                         local_clearances, local_contacts, min_tube_clearance,
+                                         tube_clearances)
+from softarm_fmu.world.obstacles import Box, Rectangle, Sphere
+
+N_BRUTE = 100_001
+
+OBSTACLES = {
+    "sphere": Sphere([0.10, 0.05, 0.15], 0.03),
+    "sphere_low": Sphere([0.0, -0.08, 0.05], 0.02),
+    "plate_fig5": Rectangle([0.10, 0.0, 0.20], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.12, 0.40]),
+    "plate_tilted": Rectangle([0.02, 0.12, 0.10], [1.0, 0.0, 0.0], [0.0, 0.6, 0.8], [0.10, 0.10]),
+    "box": Box([-0.05, 0.10, 0.10], [0.05, 0.06, 0.08]),
+    "box_high": Box([0.05, -0.05, 0.30], [0.04, 0.04, 0.04]),
+}
+
+# (bx, by, kappa, phi, l): straight, near-straight, bent, bent past pi, past 2 pi
+CONFIGS = {
+    "straight": (0.0, 0.0, 0.0, 0.0, 0.12),
+    "straight_off": (0.03, -0.02, 0.0, 1.0, 0.25),
+    "near_straight_1e-12": (0.01, 0.02, 1e-12, 0.3, 0.2),
+    "near_straight_1e-6": (0.01, 0.02, 1e-6, -2.0, 0.2),
+    "bent": (0.0, 0.0, 5.0, 0.4, 0.2),
+    "bent_toward_plate": (0.0, 0.0, 8.0, 0.0, 0.25),
+    "bent_past_pi": (-0.02, 0.05, 16.0, 2.5, 0.3),
+    "full_circle": (0.0, 0.0, 25.0, -0.7, 0.3),
+}
+
+
+def brute_force(cfg: tuple, ob, n: int = N_BRUTE) -> tuple[float, float, float]:
+    """Dense minimum (value, s), and the dense minimum refined by scipy (value)."""
+    bx, by, k, phi, l = cfg
+    s = np.linspace(0.0, l, n)
+    d = ob.signed_distance(arc_points(bx, by, k, phi, s))
+    j = int(np.argmin(d))
+    lo, hi = s[max(j - 1, 0)], s[min(j + 1, n - 1)]
+    res = minimize_scalar(lambda t: float(ob.signed_distance(arc_points(bx, by, k, phi, t))),
+                          bounds=(lo, hi), method="bounded", options={"xatol": 1e-13})
+    return float(d[j]), float(s[j]), min(float(res.fun), float(d[j]))
+
+
+@pytest.mark.parametrize("ob_name", list(OBSTACLES))
+@pytest.mark.parametrize("cfg_name", list(CONFIGS))
+def test_against_brute_force(cfg_name: str, ob_name: str) -> None:
+    cfg, ob = CONFIGS[cfg_name], OBSTACLES[ob_name]
+    c = arc_clearance(*cfg, ob)
+    d_dense, s_dense, d_ref = brute_force(cfg, ob)
+    h = cfg[4] / (N_BRUTE - 1)
+    # the kernel is an upper bound attained on the arc ...
+    assert c.distance <= d_dense + 1e-12
+    # ... and the dense minimum is within h/2 of the true one (1-Lipschitz)
+    assert c.distance >= d_dense - 0.5 * h - 1e-15
+    # refined brute force: the kernel is never worse, and agrees to 1e-9 (scipy's
+    # bounded Brent reaches only a few 1e-10 at a kink such as a plate crossing)
+    assert c.distance <= d_ref + 1e-12
+    assert_allclose(c.distance, d_ref, rtol=0, atol=1e-9)
+    # the stated bound holds and is <= h_kernel / 2
+    assert d_ref >= c.distance - c.bound - 1e-12
+    assert c.bound <= 0.5 * cfg[4] / 32 + 1e-15
+    # consistency of the returned points
+    assert 0.0 <= c.s <= cfg[4]
+    assert_allclose(c.point, arc_points(*cfg[:4], c.s), rtol=0, atol=1e-15)
+    assert_allclose(c.obstacle_point, ob.closest_point(c.point), rtol=0, atol=1e-15)
+    assert_allclose(c.distance, ob.signed_distance(c.point), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("cfg_name", list(CONFIGS))
+def test_sphere_closed_form_s(cfg_name: str) -> None:
+    """The sphere's s* is the dense argmin (unique minimiser in these cases)."""
+    cfg, ob = CONFIGS[cfg_name], OBSTACLES["sphere"]
+    c = arc_clearance(*cfg, ob)
+    _, s_dense, _ = brute_force(cfg, ob)
+    assert c.bound == 0.0
+    assert_allclose(c.s, s_dense, rtol=0, atol=2 * cfg[4] / (N_BRUTE - 1))
+
+
+@pytest.mark.parametrize("kappa", [0.0, 1e-14, 1e-9, 1e-6])
+@pytest.mark.parametrize("case, centre, s_expected", [
+    ("beside the middle", (0.05, 0.0, 0.06), 0.06),
+    ("above the tip", (0.0, 0.01, 0.30), 0.20),
+    ("below the base", (0.02, 0.0, -0.05), 0.0),
+])
+def test_sphere_straight_and_near_straight(kappa: float, case: str, centre: tuple,
+                                           s_expected: float) -> None:
+    """Straight arm (0, 0) -> (0, 0, 0.2): end and interior cases, continuous as kappa -> 0."""
+    ob = Sphere(centre, 0.01)
+    c = arc_clearance(0.0, 0.0, kappa, 0.3, 0.2, ob)
+    p = np.array([0.0, 0.0, s_expected])
+    d_expected = np.linalg.norm(np.asarray(centre) - p) - 0.01
+    # deviation of the near-straight arc from the segment: <= kappa l^2 / 2
+    tol = 1e-15 + kappa * 0.2 ** 2
+    assert_allclose(c.s, s_expected, rtol=0, atol=tol + 1e-15)
+    assert_allclose(c.distance, d_expected, rtol=0, atol=tol)
+    assert_allclose(c.point, p, rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize("s0", [0.0, 0.07, 0.2])
+def test_sphere_bent_end_and_interior(s0: float) -> None:
+    """Sphere centred on the circle's normal through p(s0), outside the circle: s* = s0."""
+    bx, by, k, phi, l = 0.01, -0.02, 6.0, 0.8, 0.2
+    p = arc_points(bx, by, k, phi, s0)
+    centre_of_circle = np.array([bx + math.cos(phi) / k, by + math.sin(phi) / k, 0.0])
+    out = (p - centre_of_circle) / np.linalg.norm(p - centre_of_circle)
+    ob = Sphere(p + 0.05 * out, 0.02)
+    c = arc_clearance(bx, by, k, phi, l, ob)
+    assert_allclose(c.s, s0, rtol=0, atol=1e-12)
+    assert_allclose(c.distance, 0.03, rtol=0, atol=1e-14)
+    assert_allclose(c.vector, 0.03 * out, rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("kappa", [0.0, 1e-8, 4.0])
+def test_touching_and_penetrating(kappa: float) -> None:
+    bx, by, phi, l = 0.0, 0.0, 0.0, 0.2
+    s0 = 0.1
+    p0 = arc_points(bx, by, kappa, phi, s0)
+    # sphere centred on the arc: penetration = radius, at s0
+    c = arc_clearance(bx, by, kappa, phi, l, Sphere(p0, 0.01))
+    assert_allclose([c.distance, c.s], [-0.01, s0], rtol=0, atol=1e-14)
+    # horizontal plate through p0 (the arc crosses it): distance 0 at s0
+    plate = Rectangle(p0, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.2, 0.2])
+    c = arc_clearance(bx, by, kappa, phi, l, plate)
+    assert_allclose(c.distance, 0.0, rtol=0, atol=1e-10)
+    assert_allclose(c.s, s0, rtol=0, atol=2e-10)
+    # box around p0: deepest point is p0 when the arc crosses the box's centre
+    box = Box(p0, [0.04, 0.04, 0.04])
+    c = arc_clearance(bx, by, kappa, phi, l, box)
+    d_ref = brute_force((bx, by, kappa, phi, l), box)[2]
+    assert c.distance < -0.019
+    assert c.distance <= d_ref + 1e-12
+    assert_allclose(c.distance, d_ref, rtol=0, atol=1e-9)
+    # plate tangent to the straight arm's tip from above: touches at s = l
+    top = arc_points(bx, by, kappa, phi, l)
+    c = arc_clearance(bx, by, kappa, phi, l, Sphere(top + [0.0, 0.0, 0.01], 0.01))
+    assert_allclose([c.distance, c.s], [0.0, l], rtol=0, atol=1e-14)
+
+
+def _recording(T: int, seed: int) -> tuple[np.ndarray, ...]:
+    rng = np.random.default_rng(seed)
+    k = rng.uniform(0.0, 16.0, T)
+    k[:5] = [0.0, 0.0, 1e-12, 1e-7, 1e-3]
+    return (rng.uniform(-0.1, 0.1, T), rng.uniform(-0.1, 0.1, T), k,
+            rng.uniform(-math.pi, math.pi, T), rng.uniform(0.08, 0.3, T))
+
+
+def test_batch_equals_scalar_loop() -> None:
+    cfg = _recording(60, 3)
+    obs = list(OBSTACLES.values())
+    c = arc_clearances(*cfg, obs)
+    assert c.distance.shape == (60, len(obs)) and c.point.shape == (60, len(obs), 3)
+    for i in range(60):
+        for m, ob in enumerate(obs):
+            ci = arc_clearance(*(a[i] for a in cfg), ob)
+            assert_allclose(c.distance[i, m], ci.distance, rtol=0, atol=1e-12)
+            assert_allclose(c.s[i, m], ci.s, rtol=0, atol=1e-12)
+            assert_allclose(c.point[i, m], ci.point, rtol=0, atol=1e-12)
+            assert_allclose(c.obstacle_point[i, m], ci.obstacle_point, rtol=0, atol=1e-12)
+
+
+def test_batch_random_against_brute_force() -> None:
+    cfg = _recording(25, 11)
+    obs = list(OBSTACLES.values())
+    c = arc_clearances(*cfg, obs)
+    for i in range(25):
+        for m, ob in enumerate(obs):
+            d_ref = brute_force(tuple(a[i] for a in cfg), ob, n=20_001)[2]
+            assert c.distance[i, m] <= d_ref + 1e-12
+            assert_allclose(c.distance[i, m], d_ref, rtol=0, atol=1e-9)
+
+
+def test_tube_and_minimum() -> None:
+    cfg = _recording(40, 5)
+    obs = list(OBSTACLES.values())
+    arc = arc_clearances(*cfg, obs)
+    tube = tube_clearances(*cfg, obs, 0.015)
+    assert_allclose(tube.distance, arc.distance - 0.015, rtol=0, atol=1e-15)
+    assert_allclose(tube.s, arc.s, rtol=0, atol=0)
+    d, idx = min_tube_clearance(*cfg, obs, 0.015)
+    assert_allclose(d, tube.distance.min(axis=1), rtol=0, atol=0)
+    assert np.array_equal(idx, tube.distance.argmin(axis=1))
+
+
+@pytest.mark.parametrize("r_l", [0.005, 0.04, 0.2])
+def test_local_query(r_l: float) -> None:
+    cfg = _recording(80, 9)
+    obs = list(OBSTACLES.values())
+    full = arc_clearances(*cfg, obs)
+    loc, ok = local_clearances(*cfg, obs, r_l)
+    assert np.array_equal(ok, full.distance < r_l)
+    assert np.all(np.isnan(loc.distance[~ok])) and np.all(np.isnan(loc.point[~ok]))
+    assert_allclose(loc.distance[ok], full.distance[ok], rtol=0, atol=1e-12)
+    assert_allclose(loc.obstacle_point[ok], full.obstacle_point[ok], rtol=0, atol=1e-12)
+    i = int(np.argmax(ok.sum(axis=1)))
+    contacts = local_contacts(*(float(a[i]) for a in cfg), obs, r_l)
+    assert [k.index for k in contacts] == sorted(np.flatnonzero(ok[i]),
+                                                 key=lambda m: full.distance[i, m])
+
+
+# -- the FMU's body ----------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def fmu_sweep() -> dict[str, np.ndarray]:
+    import softarm_fmu
+    from fmu_harness import ideal_cs, near_straight_configurations, open_fmu, random_configurations
+    from fmu_harness import straight_configurations, sweep_cs
+
+    path = softarm_fmu.build_fmu(2)
+    qs = np.concatenate([random_configurations(6, 1), straight_configurations(5, 2),
+                         near_straight_configurations(6, 3)])
+    inst = ideal_cs(open_fmu(path))
+    try:
+        return sweep_cs(inst, qs)
+    finally:
+        inst.free()
+
+
+def test_arc_points_match_fmu_body(fmu_sweep: dict[str, np.ndarray]) -> None:
+    q = fmu_sweep["q"]
+    body = body_points(q[:, 0], q[:, 1], fmu_sweep["kappa"], fmu_sweep["phi"],
+                       fmu_sweep["length"])
+    assert body.shape == fmu_sweep["body"].shape == (len(q), 11, 3)
+    assert_allclose(body, fmu_sweep["body"], rtol=0, atol=1e-12)
+    # the tip, and single s values, through arc_points
+    l = fmu_sweep["length"]
+    tip = arc_points(q[:, 0], q[:, 1], fmu_sweep["kappa"], fmu_sweep["phi"], l)
+    assert_allclose(tip, fmu_sweep["x_tip"], rtol=0, atol=1e-12)
