@@ -31,6 +31,8 @@ import time
 
 import numpy as np
 
+from softarm_fmu.sim.cosim import ControllerBase
+
 
 def _pin_one_core() -> str:
     if hasattr(os, "sched_setaffinity"):
@@ -40,7 +42,7 @@ def _pin_one_core() -> str:
     return "not pinned (no sched_setaffinity)"
 
 
-class _Constant:
+class _Constant(ControllerBase):
     """Controller stand-in returning the start configuration every step."""
 
     def __init__(self) -> None:

@@ -55,11 +55,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--fmu", default=None, help="use this FMU (same interface) instead of the built one")
     p.add_argument("--out", default=None, help="output folder (default: out/run/SCENARIO-CONTROLLER)")
     p.add_argument("--no-plots", action="store_true", help="skip the pictures")
-    p.set_defaults(func=_lazy("softarm_fmu.sim.run:cli_run"))
+    p.set_defaults(func=_lazy("softarm_fmu.sim.commands:cli_run"))
 
     p = sub.add_parser("demo", help="the main job: build, validate and co-simulate the demo scenarios")
     p.add_argument("--out", default=None, help="output folder (default: out/demo)")
-    p.set_defaults(func=_lazy("softarm_fmu.sim.run:cli_demo"))
+    p.set_defaults(func=_lazy("softarm_fmu.sim.commands:cli_demo"))
 
     p = sub.add_parser("bench", help="randomised environments, both controllers, success rates")
     p.add_argument("--seeds", type=int, default=100, help="number of environments (default 100)")

@@ -13,14 +13,15 @@ import numpy as np
 import pytest
 
 from softarm_fmu.sim.cosim import CosimResult, simulate
-from softarm_fmu.errors import FMUError
+from softarm_fmu.errors import FMUError, RunIncomplete
+from softarm_fmu.sim.cosim import ControllerBase
 from softarm_fmu.variables import Q_START_DEFAULT
 
 DT = 0.02
 GOAL = np.array([0.04, 0.02, 0.11])
 
 
-class StandIn:
+class StandIn(ControllerBase):
     """Resolved-rate tip control: xdot = clip(K (goal - x)), q_cmd += J+ xdot dt (scaled by the ranges)."""
 
     def __init__(self, plant, goal=GOAL, gain=1.0, vmax=0.03, nan_at=None, raise_at=None):
@@ -108,11 +109,13 @@ def test_stop_when_done_holds_then_stops(fmu_paths) -> None:
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_fmu_error_mid_run_raises_and_keeps_the_recording(fmu_paths, version: int) -> None:
-    with pytest.raises(FMUError) as ei:
+    with pytest.raises(RunIncomplete) as ei:
         _run(fmu_paths[version], duration=2.0, nan_at=30, stop_when_done=False)
     exc = ei.value
-    assert "q_cmd[3]" in str(exc)  # the FMU's log names the bad element
-    res: CosimResult = exc.result  # type: ignore[attr-defined]
+    assert isinstance(exc.__cause__, FMUError)
+    assert "q_cmd[3]" in str(exc.__cause__)  # the FMU's log names the bad element
+    assert exc.__cause__.function.startswith(f"fmi{version}Set") and exc.__cause__.status == "Error"
+    res: CosimResult = exc.partial
     assert res.error is not None and "FMUError" in res.error
     # 29 steps went through; sample 29 (t = 0.58 s) was read before the bad set-point
     assert res.steps == 29 and res.rec.n == 30
@@ -121,9 +124,10 @@ def test_fmu_error_mid_run_raises_and_keeps_the_recording(fmu_paths, version: in
 
 
 def test_controller_exception_keeps_the_recording(fmu_paths) -> None:
-    with pytest.raises(RuntimeError, match="stand-in") as ei:
+    with pytest.raises(RunIncomplete, match="stand-in") as ei:
         _run(fmu_paths[2], duration=2.0, raise_at=11, stop_when_done=False)
-    res = ei.value.result  # type: ignore[attr-defined]
+    assert isinstance(ei.value.__cause__, RuntimeError)
+    res = ei.value.partial
     assert res.steps == 10 and res.rec.n == 11
 
 

@@ -10,9 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from softarm_fmu.sim import commands
 from softarm_fmu.sim import run as runner
 from softarm_fmu.cli import main
-from softarm_fmu.errors import FMUError, ParameterError
+from softarm_fmu.errors import FMUError, ParameterError, RunIncomplete
+from softarm_fmu.sim.cosim import ControllerBase
 from softarm_fmu.evaluation.metrics import METRIC_KEYS
 
 TINY = """
@@ -144,7 +146,7 @@ def test_ideal_sets_tau_to_zero_before_explicit_plant_parameters(fmu_paths, tiny
     assert np.max(np.abs(d)) > 1e-6
 
 
-class _NaNController:
+class _NaNController(ControllerBase):
     """Sends a NaN tendon set-point from its 20th call on."""
 
     def __init__(self, q0_hint=None):
@@ -166,8 +168,9 @@ class _NaNController:
 def test_fmu_error_mid_run_writes_the_recorded_part(fmu_paths, tiny: Path, tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setattr(runner, "_default_controller_factory", lambda kind, gains, sc: lambda p: _NaNController())
     out = tmp_path / "partial"
-    with pytest.raises(FMUError, match=r"q_cmd\[4\]"):
+    with pytest.raises(RunIncomplete, match=r"q_cmd\[4\]") as ei:
         runner.run_scenario(tiny, "mfi", fmu=fmu_paths[2], out=out)
+    assert isinstance(ei.value.__cause__, FMUError) and ei.value.partial.result.steps == 19
     m = json.loads((out / "metrics.json").read_text())
     assert m["error"].startswith("FMUError") and m["steps"] == 19
     traj = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
@@ -177,17 +180,17 @@ def test_fmu_error_mid_run_writes_the_recorded_part(fmu_paths, tiny: Path, tmp_p
 def test_demo_runs_the_three_claims_and_prints_the_table(fmu_paths, tmp_path: Path, capsys, monkeypatch) -> None:
     seen = []
     # validation has its own tests (test_validate.py); here only that the demo asks for it
-    monkeypatch.setattr(runner, "_demo_validate", lambda paths: seen.extend(paths) or [])
+    monkeypatch.setattr(commands, "_demo_validate", lambda paths: seen.extend(paths) or [])
     out = tmp_path / "demo"
     rc = main(["demo", "--out", str(out)])
     text = capsys.readouterr().out
     assert sorted(Path(p).name for p in seen) == sorted(p.name for p in fmu_paths.values())
-    for scen, ctrl, _ in runner.DEMO_RUNS:
+    for scen, ctrl, _ in commands.DEMO_RUNS:
         d = out / f"{scen}-{ctrl}"
         assert (d / "metrics.json").is_file() and (d / "snapshots.png").is_file()
         assert f"{scen} {ctrl.upper()}: paper:" in text
     summary = json.loads((out / "summary.json").read_text())
-    assert [(r["scenario"], r["controller"]) for r in summary["runs"]] == [(s, c) for s, c, _ in runner.DEMO_RUNS]
+    assert [(r["scenario"], r["controller"]) for r in summary["runs"]] == [(s, c) for s, c, _ in commands.DEMO_RUNS]
     assert "NOT as claimed" not in text and rc == 0
     header = next(line for line in text.splitlines() if line.startswith("scenario"))
     assert "success" in header and "jerk" in header

@@ -228,7 +228,7 @@ def loop_model(fmu: str | Path | FMUFile, op: OperatingPoint, gains: Gains,
 
     ``with_targets=False`` treats ``q_T`` as constant (``T = G = 0``).
     """
-    from ..sim.cosim import PlantValues
+    from ..controller.core import PlantInfo
 
     f = fmu if isinstance(fmu, FMUFile) else load_fmu(fmu)
     params = dict(plant_params or {})
@@ -239,7 +239,7 @@ def loop_model(fmu: str | Path | FMUFile, op: OperatingPoint, gains: Gains,
     def value(name: str) -> np.ndarray:
         return np.asarray(res[name] if name in res else f.variable(name).start, float)
 
-    values = PlantValues(r=float(value("r")[0]), E=float(value("E")[0]), p0=float(value("p0")[0]),
+    values = PlantInfo(r=float(value("r")[0]), E=float(value("E")[0]), p0=float(value("p0")[0]),
                          l0=float(value("l0")[0]), q_min=value("q_min"), q_max=value("q_max"))
     if with_targets:
         q_T, T, G = target_jacobians(gains, values, op.q, op.goal, float(lin.y[3]), lin.C[3])

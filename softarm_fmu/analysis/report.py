@@ -29,7 +29,7 @@ from .operating import LoopModel, loop_model, operating_point_at, rest_configura
 from .validation import validate
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
-    from ..sim.cosim import PlantValues
+    from ..controller.core import PlantInfo
 
 __all__ = ["run_analysis", "write_report", "measure_delays", "tau_sweep", "configuration_sweep", "Analysis"]
 
@@ -152,7 +152,7 @@ def measure_delays(fmu: FMUFile, model: LoopModel) -> dict:
       ``k0``; the first step whose returned ``q_cmd`` differs.
     """
     from ..controller.core import Controller
-    from ..sim.cosim import simulate
+    from ..sim.cosim import ControllerBase, simulate
     from ..world.scenario import Goal
     from ..controller.sensor import Sensor
     from .operating import plant_info
@@ -163,7 +163,7 @@ def measure_delays(fmu: FMUFile, model: LoopModel) -> dict:
     for j in range(6):
         amp = 1e-3 * model.plant.scale[j]
 
-        class Impulse:
+        class Impulse(ControllerBase):
             def reset(self, q, x):
                 self.k = 0
 
@@ -222,16 +222,16 @@ def measure_delays(fmu: FMUFile, model: LoopModel) -> dict:
     }
 
 
-def _plant_values(fmu: FMUFile, model: LoopModel) -> PlantValues:
+def _plant_values(fmu: FMUFile, model: LoopModel) -> PlantInfo:
     """The plant values the master would read: start values with the model's parameter overrides."""
-    from ..sim.cosim import PlantValues
+    from ..controller.core import PlantInfo
 
     res = fmu.resolve_parameters(model.plant_params)
 
     def value(name: str) -> np.ndarray:
         return np.asarray(res[name] if name in res else fmu.variable(name).start, float)
 
-    return PlantValues(r=float(value("r")[0]), E=float(value("E")[0]), p0=float(value("p0")[0]),
+    return PlantInfo(r=float(value("r")[0]), E=float(value("E")[0]), p0=float(value("p0")[0]),
                        l0=float(value("l0")[0]), q_min=value("q_min"), q_max=value("q_max"))
 
 

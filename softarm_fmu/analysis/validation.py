@@ -30,6 +30,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..fmi import FMUFile, load_fmu
+from ..sim.cosim import ControllerBase
 from .loops import NullGains, PDGains
 from .operating import LoopModel
 
@@ -59,7 +60,7 @@ CRITICAL_RUN_S = 20.0
 DIVERGED = 50.0
 
 
-class ContractController:
+class ContractController(ControllerBase):
     """The controller contract for the PD stop and the null space (see :mod:`.loops`).
 
     Parameters

@@ -23,6 +23,7 @@ from .navigation import go_to_goal_force
 from .redundancy import TargetState, resolve, target_bounds, targets
 from ..world.scenario import Goal
 from .sensor import Sensor
+from ..telemetry import Channel
 from ..variables import Q_MAX_DEFAULT, Q_MIN_DEFAULT, TABLE1
 
 #: A goal counts as reached only if the commanded speed is also below this
@@ -34,6 +35,17 @@ REACHED_SPEED_FRACTION = 0.2
 WINDUP_MARGIN = 0.1
 #: Avoidance modes: the paper's (tip only) and the whole body (docs/body_avoidance.md).
 AVOIDANCE_MODES: tuple[str, ...] = ("tip", "body")
+#: Plant outputs :meth:`Controller.step` reads, in its argument order, per avoidance mode.
+STEP_INPUTS: dict[str, tuple[str, ...]] = {
+    "tip": ("q", "x_tip", "J", "kappa"),
+    "body": ("q", "x_tip", "J", "kappa", "phi", "length", "J_body"),
+}
+#: Telemetry the controller reports after each step (recorded by the master).
+TELEMETRY: dict[str, Channel] = {
+    "xdot": Channel((3,)),                        # commanded tip velocity [m/s]
+    "goal_index": Channel((), -1, "int64"),       # current goal (-1 before the first step)
+    "r_o": Channel((3,)),                         # sensed tip-to-obstacle vector (NaN: nothing in range)
+}
 
 
 @dataclass
@@ -61,9 +73,9 @@ class PlantInfo:
 
         Parameters
         ----------
-        values : PlantValues
+        values : PlantInfo or similar
             Anything with ``r``, ``E``, ``p0``, ``l0``, ``q_min`` and ``q_max``
-            (:class:`softarm_fmu.sim.cosim.PlantValues`); the ranges are copied.
+            (what the master passes to the controller factory); the ranges are copied.
 
         Raises
         ------
@@ -175,6 +187,10 @@ class Controller:
         if avoidance not in AVOIDANCE_MODES:
             raise ParameterError(f"avoidance must be one of {list(AVOIDANCE_MODES)}, got {avoidance!r}")
         self.avoidance = avoidance
+        #: Plant outputs passed to :meth:`step`, in order (what the master reads for it).
+        self.inputs: tuple[str, ...] = STEP_INPUTS[avoidance]
+        #: Declared telemetry channels (see :meth:`telemetry_values`).
+        self.telemetry: dict[str, Channel] = TELEMETRY
         if avoidance == "body" and body_sensor is None:
             body_sensor = BodySensor(sensor.obstacles, sensor.r_l)
         self.body_sensor = body_sensor
@@ -214,7 +230,7 @@ class Controller:
         q0 : array_like, shape (6,)
             Initial actuator state (the set-points start there).
         x_tip0 : array_like, shape (3,)
-            Initial tip position (kept for reference; the first :meth:`step`
+            Initial tip position (unused: the first :meth:`step`
             measures the tip itself).
         """
         q0 = np.asarray(q0, dtype=float)
@@ -230,10 +246,13 @@ class Controller:
         self._body_alpha = 1.0
         self._targets = TargetState()
         self._k = 0
-        self.x_tip0 = np.asarray(x_tip0, dtype=float).copy()
         self.goal_index = 0
         self.goals_reached_at: list[float | None] = [None] * len(self.goals)
         self.done = False
+
+    def telemetry_values(self) -> tuple[Any, ...]:
+        """Telemetry after the last step, in the order of :data:`TELEMETRY` (``None``: nothing sensed)."""
+        return (self._xdot, self.goal_index, self._r_o)
 
     @property
     def xdot(self) -> NDArray[np.float64]:

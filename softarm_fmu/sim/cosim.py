@@ -3,116 +3,149 @@
 One run is::
 
     instantiate -> set plant parameters, start q (and q_cmd = start q) -> initialise
-    -> loop k = 0 .. n-1:  read q, x_tip, J, kappa, length, body at t_k
-                           q_cmd = controller.step(q, x_tip, J, kappa)
+    -> loop k = 0 .. n-1:  read the plant outputs at t_k (one FMI call)
+                           q_cmd = controller.step(*outputs the controller declares)
+                           record the controller's declared telemetry
                            write q_cmd; doStep(t_k, dt)
     -> read the outputs at t_n -> terminate -> free
 
-Everything is recorded in preallocated numpy arrays (:class:`Recording`), nothing
-on disk per step.  ``wall_time_s`` spans instantiation to termination.
+Everything is recorded in preallocated numpy arrays (:class:`Recording`), nothing on
+disk per step.  ``wall_time_s`` spans instantiation to termination.  The recording is
+bounded: a run that would need more than ``max_record_bytes`` is refused before it
+starts, with the limit and ``duration / dt`` in the message.
 
-An FMU error (status worse than Warning) raises
-:class:`~softarm_fmu.errors.FMUError` carrying the FMU's log; the part already
-recorded is attached to the exception as ``exc.result`` (a :class:`CosimResult`
-with ``error`` set), so nothing is lost.  The same holds for any exception raised
-by the controller.
+The controller is anything with the attributes of :class:`ControllerLike`: the plant
+outputs it reads (``inputs``), the telemetry channels it reports (``telemetry`` and
+``telemetry_values()``), ``done`` and ``goals_reached_at``, ``reset`` and ``step``.
+:class:`ControllerBase` gives the defaults.  The master reads nothing else of it.
 
-The controller is anything with ``reset(q0, x_tip0)`` and
-``step(q, x_tip, J, kappa) -> q_cmd`` (see :class:`ControllerLike`); by default
-:class:`softarm_fmu.controller.core.Controller` is built for the scenario.
+A run that ends early (an FMU error, a controller error, Ctrl-C) raises
+:class:`~softarm_fmu.errors.RunIncomplete` (:class:`~softarm_fmu.errors.RunInterrupted`
+for Ctrl-C) whose ``partial`` is the :class:`CosimResult` of the recorded part and whose
+``__cause__`` is the original error.
 """
 from __future__ import annotations
 
 import math
 import numbers
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from ..errors import FMUError, ParameterError
+from ..controller.core import PlantInfo
+from ..errors import FMUError, ParameterError, RunIncomplete, RunInterrupted, VariableError
 from ..fmi import FMUFile, FMUInstance, load_fmu
+from ..telemetry import Channel
 from ..variables import by_name
 
 __all__ = [
-    "OUTPUTS",
+    "RECORDED",
     "INPUT",
+    "Channel",
     "ControllerLike",
-    "PlantValues",
+    "ControllerBase",
     "Recording",
     "CosimResult",
     "check_interface",
     "simulate",
+    "MAX_RECORD_BYTES",
 ]
 
-#: Outputs the master reads every step (in one FMI call).
-OUTPUTS: tuple[str, ...] = ("q", "x_tip", "J", "kappa", "length", "body")
+#: Plant outputs the master records every step (besides those the controller reads).
+RECORDED: tuple[str, ...] = ("q", "x_tip", "J", "kappa", "length", "body")
 #: The input the master writes every step.
 INPUT = "q_cmd"
 #: Parameters the master reads after initialisation to describe the plant to the controller.
 PLANT_PARAMETERS: tuple[str, ...] = ("r", "E", "p0", "l0", "q_min", "q_max")
+#: Default bound of one run's recording [bytes].
+MAX_RECORD_BYTES = 2 * 1024**3
 
 
 class ControllerLike(Protocol):
-    """What the master needs of a controller."""
+    """What the master needs of a controller (and all it reads of one)."""
+
+    #: Plant outputs passed to :meth:`step`, in order (element ``k`` of each recorded output).
+    inputs: tuple[str, ...]
+    #: Telemetry channels, name -> :class:`Channel`; recorded after every step.
+    telemetry: Mapping[str, Channel]
+    #: All goals reached (the master then stops after ``hold_s``).
+    done: bool
+    #: Time each goal was reached (``None`` when not), or ``None`` if the controller has no goals.
+    goals_reached_at: Sequence[float | None] | None
 
     def reset(self, q0: np.ndarray, x_tip0: np.ndarray) -> None:  # pragma: no cover - protocol
         """Start a run at the measured actuator state ``q0`` and tip ``x_tip0``."""
 
-    def step(self, q: np.ndarray, x_tip: np.ndarray, J: np.ndarray, kappa: float) -> np.ndarray:  # pragma: no cover
-        """One control period: the measured ``q`` (6), ``x_tip`` (3), ``J`` (3, 6), ``kappa`` -> ``q_cmd`` (6)."""
+    def step(self, *values: Any) -> np.ndarray:  # pragma: no cover - protocol
+        """One control period: the declared ``inputs`` at ``t_k`` -> ``q_cmd`` (6)."""
+
+    def telemetry_values(self) -> Sequence[Any]:  # pragma: no cover - protocol
+        """The telemetry after the last step, in the order of ``telemetry`` (``None``: nothing)."""
 
 
-@dataclass(frozen=True)
-class PlantValues:
-    """Plant parameters as the FMU holds them after initialisation."""
+class ControllerBase:
+    """Defaults of :class:`ControllerLike`: reads ``q, x_tip, J, kappa``, reports no telemetry."""
 
-    r: float
-    E: float
-    p0: float
-    l0: float
-    q_min: np.ndarray
-    q_max: np.ndarray
+    inputs: tuple[str, ...] = ("q", "x_tip", "J", "kappa")
+    telemetry: Mapping[str, Channel] = {}
+    done: bool = False
+    goals_reached_at: Sequence[float | None] | None = None
+
+    def reset(self, q0: np.ndarray, x_tip0: np.ndarray) -> None:
+        """Nothing to reset."""
+
+    def step(self, *values: Any) -> np.ndarray:  # pragma: no cover - to be overridden
+        """Subclasses compute ``q_cmd``."""
+        raise NotImplementedError
+
+    def telemetry_values(self) -> Sequence[Any]:
+        """No telemetry."""
+        return ()
 
 
-@dataclass
 class Recording:
     """The recorded run: sample ``k`` is at ``t[k] = t0 + k dt``.
 
-    ``q_cmd[k]`` is the set-point sent at ``t[k]`` (held over ``[t[k], t[k+1]]``);
-    the last sample has none (NaN).  ``xdot``, ``goal_index`` and ``r_o`` are the
-    controller's commanded tip velocity, current goal and sensed obstacle vector
-    (NaN when nothing is sensed) after its step at ``t[k]``.  Only the first
-    ``n`` rows are valid; :meth:`trimmed` returns views of them.
+    Channels (attributes, ``rec.q``, ``rec.body`` ...): the plant outputs read every step,
+    ``q_cmd`` (the set-point sent at ``t[k]``, held over ``[t[k], t[k+1]]``; NaN on the last
+    sample, where none was sent), and the controller's telemetry after its step at ``t[k]``
+    (for the navigation controller ``xdot``, ``goal_index``, ``r_o``: NaN / -1 where nothing
+    was reported).  Only the first ``n`` rows are valid; :meth:`trimmed` returns views.
     """
 
-    t: np.ndarray
-    q: np.ndarray
-    q_cmd: np.ndarray
-    x_tip: np.ndarray
-    J: np.ndarray
-    kappa: np.ndarray
-    length: np.ndarray
-    body: np.ndarray
-    xdot: np.ndarray
-    goal_index: np.ndarray
-    r_o: np.ndarray
-    n: int = 0
+    def __init__(self, t: np.ndarray, channels: dict[str, np.ndarray], n: int = 0) -> None:
+        self.t = t
+        self.channels = channels
+        self.n = n
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        ch = self.__dict__.get("channels")
+        if ch is not None and name in ch:
+            return ch[name]
+        raise AttributeError(f"the recording has no channel {name!r}; it has {sorted(ch or ())}")
+
+    @staticmethod
+    def nbytes(n_samples: int, shapes: Mapping[str, tuple[int, ...]]) -> int:
+        """Bytes a recording of ``n_samples`` rows of these channel shapes needs (plus ``t``)."""
+        per = 1 + sum(int(np.prod(s)) if s else 1 for s in shapes.values())
+        return int(n_samples) * per * 8
 
     @classmethod
-    def allocate(cls, n_samples: int, n_body: int) -> "Recording":
-        """Preallocate ``n_samples`` rows (NaN-filled)."""
-        f = lambda *s: np.full((n_samples, *s), np.nan)  # noqa: E731
-        return cls(t=f(), q=f(6), q_cmd=f(6), x_tip=f(3), J=f(3, 6), kappa=f(), length=f(),
-                   body=f(n_body, 3), xdot=f(3), goal_index=np.full(n_samples, -1, dtype=np.int64),
-                   r_o=f(3), n=0)
+    def allocate(cls, n_samples: int, shapes: Mapping[str, tuple[int, ...]],
+                 telemetry: Mapping[str, Channel] | None = None) -> "Recording":
+        """Preallocate ``n_samples`` rows: NaN-filled float channels, telemetry at its fill value."""
+        ch = {name: np.full((n_samples, *shape), np.nan) for name, shape in shapes.items()}
+        for name, c in (telemetry or {}).items():
+            ch[name] = np.full((n_samples, *c.shape), c.fill, dtype=c.dtype)
+        return cls(np.full(n_samples, np.nan), ch, 0)
 
     def trimmed(self) -> "Recording":
         """The valid part (views, no copy)."""
         n = self.n
-        return Recording(n=n, **{f.name: getattr(self, f.name)[:n] for f in fields(self) if f.name != "n"})
+        return Recording(self.t[:n], {k: v[:n] for k, v in self.channels.items()}, n)
 
 
 @dataclass
@@ -133,9 +166,10 @@ class CosimResult:
         Wall-clock time from FMU instantiation to termination [s].
     fmi_version : int
     fmu_path : str
-    plant : PlantValues or None
+    plant : PlantInfo or None
+        The plant parameters as the FMU holds them after initialisation.
     goals_reached_at : list of float or None
-        From the controller (``None`` when it has no such attribute).
+        From the controller.
     done : bool
         Whether the controller reported all goals reached.
     error : str or None
@@ -149,11 +183,10 @@ class CosimResult:
     wall_time_s: float
     fmi_version: int
     fmu_path: str
-    plant: PlantValues | None
+    plant: PlantInfo | None
     goals_reached_at: list[float | None] | None = None
     done: bool = False
     error: str | None = None
-    info: dict[str, Any] = field(default_factory=dict)
 
 
 def check_interface(fmu: FMUFile) -> None:
@@ -165,10 +198,10 @@ def check_interface(fmu: FMUFile) -> None:
         Naming every missing or mistyped variable and the expected interface.
     """
     problems = []
-    for name in (*OUTPUTS, INPUT, *PLANT_PARAMETERS):
+    for name in (*RECORDED, INPUT, *PLANT_PARAMETERS):
         try:
             ref = fmu.variable(name)
-        except KeyError:
+        except VariableError:
             problems.append(f"missing {name!r}")
             continue
         if ref.type != "Float64":
@@ -185,15 +218,34 @@ def check_interface(fmu: FMUFile) -> None:
     if problems:
         raise FMUError(
             f"FMU {fmu.path.name!r} does not have the SoftArm interface: " + "; ".join(problems)
-            + f". Expected Float64 outputs {list(OUTPUTS)}, input {INPUT!r}[6] and parameters "
+            + f". Expected Float64 outputs {list(RECORDED)}, input {INPUT!r}[6] and parameters "
             f"{list(PLANT_PARAMETERS)}"
         )
 
 
-def _plant_values(inst: FMUInstance) -> PlantValues:
+def _check_controller(fmu: FMUFile, ctrl: Any) -> tuple[str, ...]:
+    """The outputs the master reads: the recorded ones plus what the controller declares it reads."""
+    missing = [n for n in ctrl.inputs if not fmu.has(n)]
+    if missing:
+        raise VariableError(f"the controller reads {missing}, which FMU {fmu.path.name!r} does not have "
+                            f"(the controller's inputs: {list(ctrl.inputs)})")
+    return tuple(dict.fromkeys((*RECORDED, *ctrl.inputs)))
+
+
+def _plant_info(inst: FMUInstance) -> PlantInfo:
     g = inst.get_float64
-    return PlantValues(r=float(g("r")), E=float(g("E")), p0=float(g("p0")), l0=float(g("l0")),
-                       q_min=g("q_min").reshape(6), q_max=g("q_max").reshape(6))
+    return PlantInfo(r=float(g("r")), E=float(g("E")), p0=float(g("p0")), l0=float(g("l0")),
+                     q_min=g("q_min").reshape(6), q_max=g("q_max").reshape(6))
+
+
+def _check_record_size(n_samples: int, shapes: Mapping[str, tuple[int, ...]], limit: int,
+                       duration: float, dt: float) -> None:
+    need = Recording.nbytes(n_samples, shapes)
+    if need > limit:
+        raise ParameterError(
+            f"duration / dt = {duration!r} / {dt!r} = {n_samples - 1} steps would need "
+            f"{need / 2**20:.0f} MiB of recording, above the limit of {limit / 2**20:.0f} MiB; "
+            "shorten the duration or lengthen dt (or raise max_record_bytes)")
 
 
 def simulate(
@@ -201,13 +253,14 @@ def simulate(
     q_start: Sequence[float],
     duration: float,
     dt: float,
-    make_controller: Callable[[PlantValues], ControllerLike],
+    make_controller: Callable[[PlantInfo], ControllerLike],
     plant_params: Mapping[str, Any] | None = None,
     *,
     stop_when_done: bool = True,
     hold_s: float = 0.5,
     progress: bool = False,
     instance_name: str = "softarm",
+    max_record_bytes: int = MAX_RECORD_BYTES,
 ) -> CosimResult:
     """Co-simulate the FMU with a controller.
 
@@ -233,6 +286,8 @@ def simulate(
         See ``stop_when_done`` [s], non-negative.
     progress : bool
         Show a tqdm progress bar.
+    max_record_bytes : int
+        Bound of the recording; a longer run is refused before it starts.
 
     Returns
     -------
@@ -240,12 +295,15 @@ def simulate(
 
     Raises
     ------
-    FMUError
-        On an FMU error; ``exc.result`` holds what was recorded.
+    RunIncomplete
+        The run ended early (FMU or controller error; :class:`RunInterrupted` for
+        Ctrl-C): ``exc.partial`` holds what was recorded, ``exc.__cause__`` the error.
     ParameterError
-        For a bad plant parameter, ``dt``, ``duration`` or ``hold_s``.
+        For a bad plant parameter, ``dt``, ``duration``, ``hold_s`` or a recording too large.
+    FMUError
+        If the FMU cannot be used at all (missing interface, cannot be instantiated).
     """
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+    if not (isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0):
         raise ParameterError(f"dt = {dt!r} must be a positive finite number of seconds")
     if not (isinstance(duration, numbers.Real) and math.isfinite(duration) and duration >= 0):
         raise ParameterError(f"duration = {duration!r} must be a non-negative number of seconds")
@@ -256,11 +314,15 @@ def simulate(
         raise ParameterError(f"start q = {list(np.ravel(q_start))} must be 6 finite numbers")
     f = fmu if isinstance(fmu, FMUFile) else load_fmu(fmu)
     check_interface(f)
-    n_steps = int(round(duration / dt))
-    n_body = f.variable("body").shape[0]
-    rec = Recording.allocate(n_steps + 1, n_body)
-    result = CosimResult(rec=rec, dt=float(dt), steps=0, sim_time_s=0.0, wall_time_s=0.0,
-                         fmi_version=f.fmi_version, fmu_path=str(f.path), plant=None)
+    steps_f = duration / dt
+    if not math.isfinite(steps_f) or steps_f > 2**53:
+        raise ParameterError(f"duration / dt = {duration!r} / {dt!r} is not a usable number of steps")
+    n_steps = int(round(steps_f))
+    shapes = {n: f.variable(n).shape for n in RECORDED}
+    shapes[INPUT] = (6,)
+    _check_record_size(n_steps + 1, shapes, max_record_bytes, duration, dt)
+    result = CosimResult(rec=Recording.allocate(0, {}), dt=float(dt), steps=0, sim_time_s=0.0,
+                         wall_time_s=0.0, fmi_version=f.fmi_version, fmu_path=str(f.path), plant=None)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -269,6 +331,7 @@ def simulate(
     wall0 = time.perf_counter()
     inst: FMUInstance | None = None
     ctrl: Any = None
+    rec = result.rec
     try:
         inst = f.instantiate(instance_name)
         if plant_params:
@@ -277,19 +340,26 @@ def simulate(
         inst.set_float64(INPUT, q0)
         inst.enter_initialization(0.0, n_steps * dt)
         inst.exit_initialization()
-        plant = _plant_values(inst)
+        plant = _plant_info(inst)
         result.plant = plant
         ctrl = make_controller(plant)
-        _loop(inst, ctrl, rec, result, n_steps, float(dt), stop_when_done, hold_s, bar)
+        names = _check_controller(f, ctrl)
+        shapes = {n: f.variable(n).shape for n in names}
+        shapes[INPUT] = (6,)
+        _check_record_size(n_steps + 1, {**shapes, **{k: c.shape for k, c in ctrl.telemetry.items()}},
+                           max_record_bytes, duration, dt)
+        rec = Recording.allocate(n_steps + 1, shapes, ctrl.telemetry)
+        result.rec = rec
+        _loop(inst, ctrl, names, rec, result, n_steps, float(dt), stop_when_done, hold_s, bar)
         inst.terminate()
     except BaseException as exc:
         result.error = f"{type(exc).__name__}: {exc}"
         _finish(result, rec, ctrl, inst, wall0)
-        if isinstance(exc, Exception):
-            try:
-                exc.result = result  # type: ignore[attr-defined]
-            except Exception:  # pragma: no cover - exotic exception types
-                pass
+        if isinstance(exc, KeyboardInterrupt):
+            raise RunInterrupted(f"interrupted after {result.steps} steps", result) from exc
+        if isinstance(exc, Exception) and rec.n > 0:
+            raise RunIncomplete(f"the run ended after {result.steps} of {n_steps} steps: {result.error}",
+                                result) from exc
         raise
     finally:
         if bar is not None:
@@ -307,69 +377,61 @@ def _finish(result: CosimResult, rec: Recording, ctrl: Any, inst: FMUInstance | 
     result.steps = max(rec.n - 1, 0)
     result.sim_time_s = float(rec.t[rec.n - 1]) if rec.n else 0.0
     if ctrl is not None:
-        reached = getattr(ctrl, "goals_reached_at", None)
+        reached = ctrl.goals_reached_at
         result.goals_reached_at = list(reached) if reached is not None else None
-        result.done = bool(getattr(ctrl, "done", False))
+        result.done = bool(ctrl.done)
 
 
-def _loop(inst: FMUInstance, ctrl: Any, rec: Recording, result: CosimResult, n_steps: int, dt: float,
-          stop_when_done: bool, hold_s: float, bar: Any) -> None:
+def _loop(inst: FMUInstance, ctrl: Any, names: Sequence[str], rec: Recording, result: CosimResult,
+          n_steps: int, dt: float, stop_when_done: bool, hold_s: float, bar: Any) -> None:
     """The hot loop (kept free of per-step allocation beyond the controller's own)."""
-    rd = inst.reader(OUTPUTS)
+    rd = inst.reader(names)
     wr = inst.writer([INPUT])
-    q_v, x_v, J_v, kap_v, len_v, body_v = (rd[n] for n in OUTPUTS)
+    pairs = [(rec.channels[n], rd[n]) for n in names]
+    args = [rec.channels[n] for n in ctrl.inputs]
     u_v = wr[INPUT]
-    T, Q, QC, X, JJ, K, L, B = rec.t, rec.q, rec.q_cmd, rec.x_tip, rec.J, rec.kappa, rec.length, rec.body
-    XD, GI, RO = rec.xdot, rec.goal_index, rec.r_o
-    has_xdot = hasattr(ctrl, "xdot")
-    has_goal = hasattr(ctrl, "goal_index")
-    has_ro = hasattr(ctrl, "last_r_o")
-    read, write, do_step = rd.read, wr.write, inst.do_step
+    T, QC = rec.t, rec.channels[INPUT]
+    tele = [rec.channels[n] for n in ctrl.telemetry]
+    tele_values = ctrl.telemetry_values
+    read, write, do_step, step = rd.read, wr.write, inst.do_step, ctrl.step
     hold_steps = int(round(hold_s / dt))
     done_at = -1
 
     def sample(k: int, t: float) -> None:
         read()
         T[k] = t
-        Q[k] = q_v
-        X[k] = x_v
-        JJ[k] = J_v
-        K[k] = kap_v
-        L[k] = len_v
-        B[k] = body_v
+        for buf, view in pairs:
+            buf[k] = view
         rec.n = k + 1
 
+    def record_telemetry(k: int) -> None:
+        for buf, v in zip(tele, tele_values()):
+            if v is not None:
+                buf[k] = v
+
     sample(0, 0.0)
-    ctrl.reset(Q[0].copy(), X[0].copy())
+    ctrl.reset(rec.q[0].copy(), rec.x_tip[0].copy())
     for k in range(n_steps):
         t = k * dt
         if k:
             sample(k, t)
-        u = ctrl.step(Q[k], X[k], JJ[k], float(K[k]))
+        u = step(*[a[k] for a in args])
         QC[k] = u
         u_v[:] = QC[k]
-        if has_xdot:
-            XD[k] = ctrl.xdot
-        if has_goal:
-            GI[k] = ctrl.goal_index
-        if has_ro:
-            ro = ctrl.last_r_o
-            if ro is not None:
-                RO[k] = ro
+        if tele:
+            record_telemetry(k)
         write()
         do_step(t, dt)
         result.steps = k + 1
         if bar is not None and (k & 63) == 63:
             bar.update(64)
-        if stop_when_done and done_at < 0 and getattr(ctrl, "done", False):
+        if stop_when_done and done_at < 0 and ctrl.done:
             done_at = k
         if done_at >= 0 and k - done_at >= hold_steps:
             n_steps = k + 1
             break
     sample(n_steps, n_steps * dt)
-    if has_goal:
-        GI[n_steps] = ctrl.goal_index
-    if has_xdot:
-        XD[n_steps] = ctrl.xdot
+    if tele:
+        record_telemetry(n_steps)
     if bar is not None:
         bar.update(n_steps - bar.n)
