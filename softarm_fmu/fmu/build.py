@@ -13,8 +13,15 @@ and ``sources/`` (the C files of that FMI version, every header, and for FMI 3.0
 Building is incremental: a content digest of the sources, the variable table,
 the generator code and the compiler command is stored next to the FMU
 (``<fmu>.stamp``); :func:`build_fmu` recompiles only when the FMU or its stamp
-is missing or the digest differs.  The same digest (without the compiler)
-gives the ``guid`` / ``instantiationToken``.
+is missing or the digest differs.  The content digest (the same without the
+compiler) and the rendered model description of each FMI version give that
+version's ``guid`` / ``instantiationToken`` (:func:`~.model_description.fmu_token`),
+so the FMI 2.0 and 3.0 tokens differ.
+
+The sources come from :func:`softarm_fmu.resources.fmu_src_dir`: ``fmu_src/SoftArm``
+of the checkout, or the package data of an installed wheel (read only: ``vr.h``
+is then generated into the FMU without touching the installed file).  The
+default output folder is :func:`softarm_fmu.resources.default_build_dir`.
 """
 from __future__ import annotations
 
@@ -36,7 +43,7 @@ from typing import Iterator, Sequence
 from . import codegen, model_description as md
 from .. import variables
 from ..errors import BuildError
-from ..resources import default_build_dir, fmu_src_dir
+from ..resources import default_build_dir, fmu_src_dir, package_data_dir
 
 #: Compiler flags (besides include directories, definitions, sources, output and ``-lm``).
 CFLAGS: tuple[str, ...] = (
@@ -185,7 +192,8 @@ def ensure_vr_header(src: Path | None = None) -> bool:
 def content_digest(src: Path | None = None) -> str:
     """SHA-256 over every C source and header, the variable table and the generator code.
 
-    This digest (shared by the FMI 2.0 and 3.0 builds) gives the instantiation token.
+    This digest (shared by the FMI 2.0 and 3.0 builds) and each version's model
+    description give that version's token (:func:`~.model_description.fmu_token`).
     """
     src = Path(src) if src is not None else fmu_src_dir()
     h = hashlib.sha256()
@@ -249,12 +257,39 @@ def exported_missing(library: Path, names: Sequence[str]) -> list[str]:
         fmpy.freeLibrary(lib._handle)
 
 
+def fmu_token(fmi_version: int | str, content: str | None = None, src: Path | None = None) -> str:
+    """The ``guid`` / ``instantiationToken`` a build of ``fmi_version`` gets.
+
+    ``content`` defaults to :func:`content_digest` of ``src`` (default: the sources in use).
+    """
+    v = fmi_major(fmi_version)
+    src = Path(src) if src is not None else fmu_src_dir()
+    content = content if content is not None else content_digest(src)
+    c_files, _ = source_files(v, src)
+    return md.fmu_token(v, content, [p.name for p in c_files] if v == 2 else ())
+
+
+def _is_package_data(src: Path) -> bool:
+    """``True`` if ``src`` lies in the installed package data (not to be written to)."""
+    data = package_data_dir()
+    if data is None:
+        return False
+    try:
+        Path(src).resolve().relative_to(data.resolve())
+    except ValueError:
+        return False
+    return True
+
+
 def _stage(stage: Path, v: int, token: str, src: Path, cc: Sequence[str]) -> None:
     c_files, headers = source_files(v, src)
     sources = stage / "sources"
     sources.mkdir(parents=True)
     for p in c_files + headers:
         shutil.copyfile(p, sources / p.name)
+    # vr.h always comes from the variable table (the same text ensure_vr_header keeps
+    # in a checkout; in an installed wheel the shipped file is not rewritten).
+    (sources / codegen.HEADER_RELPATH.name).write_text(codegen.vr_header())
     c_names = [p.name for p in c_files]
     if v == 2:
         xml = md.fmi2_model_description(token, c_names)
@@ -316,8 +351,19 @@ def is_up_to_date(fmi_version: int | str, out_dir: str | Path | None = None) -> 
     out = Path(out_dir) if out_dir is not None else default_build_dir()
     fmu = out / fmu_filename(v)
     stamp = read_stamp(fmu)
-    digest = build_digest(v, content_digest(), compiler())
-    return fmu.is_file() and stamp is not None and stamp.get("digest") == digest
+    content = content_digest()
+    digest = build_digest(v, content, compiler())
+    return _stamp_matches(fmu, stamp, digest, fmu_token(v, content))
+
+
+def _stamp_matches(fmu: Path, stamp: dict | None, digest: str, token: str) -> bool:
+    """``True`` if ``fmu`` exists and its stamp has this build digest and token.
+
+    The token is checked too, so an FMU written by an older token scheme (whose
+    digest may coincide) is rebuilt.
+    """
+    return (fmu.is_file() and stamp is not None and stamp.get("digest") == digest
+            and stamp.get("token") == token)
 
 
 def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, force: bool = False) -> Path:
@@ -328,7 +374,9 @@ def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, 
     fmi_version : int or str
         2 or 3 (``"2.0"``, ``"3.0"`` accepted).
     out_dir : str or Path, optional
-        Output folder (default ``build/fmu`` of the checkout); created if needed.
+        Output folder; created if needed.  Default: ``$SOFTARM_BUILD_DIR``, else
+        ``build/fmu`` of the checkout, else (installed wheel) the user cache folder
+        ``$XDG_CACHE_HOME/softarm-fmu/fmu`` (``~/.cache/softarm-fmu/fmu``).
     force : bool
         Rebuild even if the stamp says the FMU is up to date.
 
@@ -349,14 +397,15 @@ def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, 
     src = fmu_src_dir()
     fmu = out / fmu_filename(v)
     with _locked(out / f".{fmu.name}.lock"):
-        ensure_vr_header(src)
+        if not _is_package_data(src):
+            ensure_vr_header(src)
         cc = compiler()
         content = content_digest(src)
         digest = build_digest(v, content, cc)
         stamp = read_stamp(fmu)
-        if not force and fmu.is_file() and stamp is not None and stamp.get("digest") == digest:
+        token = fmu_token(v, content, src)
+        if not force and _stamp_matches(fmu, stamp, digest, token):
             return fmu
-        token = md.instantiation_token(content)
         with tempfile.TemporaryDirectory(prefix="softarm-fmu-", dir=out) as tmp:
             stage = Path(tmp) / "fmu"
             _stage(stage, v, token, src, cc)

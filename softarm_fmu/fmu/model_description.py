@@ -15,6 +15,7 @@ different units (``q``, ``q_cmd``, ``q_min``, ``q_max``, ``rate_max``,
 """
 from __future__ import annotations
 
+import hashlib
 import uuid
 import xml.etree.ElementTree as ET
 from typing import Iterable, Sequence
@@ -266,6 +267,37 @@ def instantiation_token(digest: str) -> str:
     return "{" + str(uuid.UUID(bytes=raw, version=5)) + "}"
 
 
+#: Stands in for the token while a model description is rendered to derive its token.
+TOKEN_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
+
+
+def fmu_token(fmi_version: int | str, content_digest: str, sources: Sequence[str] = ()) -> str:
+    """``guid`` (FMI 2.0) / ``instantiationToken`` (FMI 3.0) of one FMI version's FMU.
+
+    The token is :func:`instantiation_token` of the SHA-256 over ``content_digest``
+    (the sources, the variable table and the generator code) and the text of that
+    version's ``modelDescription.xml`` rendered with :data:`TOKEN_PLACEHOLDER` in
+    place of the token.  So the FMI 2.0 and 3.0 tokens differ (their descriptions
+    differ), each is stable while neither input changes, and each changes when the
+    sources or its model description change.  The C code does not check the token
+    (``fmu_src/SoftArm/README.md``, Limitations), so nothing is compiled in.
+
+    Parameters
+    ----------
+    fmi_version : int or str
+        2 or 3.
+    content_digest : str
+        Hex content digest of the build (``softarm_fmu.fmu.build.content_digest``).
+    sources : sequence of str
+        C files listed in the FMI 2.0 ``<SourceFiles>`` (as passed to :func:`model_description`).
+    """
+    text = model_description(fmi_version, TOKEN_PLACEHOLDER, sources)
+    h = hashlib.sha256()
+    h.update(b"content\0" + content_digest.encode() + b"\0")
+    h.update(b"modelDescription\0" + text.encode("utf-8") + b"\0")
+    return instantiation_token(h.hexdigest())
+
+
 # --------------------------------------------------------------------------- FMI 2.0
 def fmi2_scalar_names() -> list[str]:
     """Names of the FMI 2.0 scalar variables in ``ModelVariables`` order (index = position + 1)."""
@@ -357,7 +389,7 @@ def fmi2_model_description(token: str, sources: Sequence[str] = ()) -> str:
     Parameters
     ----------
     token : str
-        The ``guid`` (see :func:`instantiation_token`).
+        The ``guid`` (see :func:`fmu_token`).
     sources : sequence of str
         C files (relative to ``sources/``) listed in ``<SourceFiles>`` of both interfaces.
     """
@@ -446,7 +478,7 @@ def fmi3_model_description(token: str) -> str:
     Parameters
     ----------
     token : str
-        The ``instantiationToken`` (see :func:`instantiation_token`).
+        The ``instantiationToken`` (see :func:`fmu_token`).
     """
     units = _check_units()
     if "s" not in units:
@@ -509,8 +541,8 @@ def model_description(fmi_version: int | str, token: str, sources: Sequence[str]
 
 
 __all__ = [
-    "DEFAULT_EXPERIMENT", "LOG_CATEGORIES", "MODEL_IDENTIFIER", "UNIT_BASE",
+    "DEFAULT_EXPERIMENT", "LOG_CATEGORIES", "MODEL_IDENTIFIER", "TOKEN_PLACEHOLDER", "UNIT_BASE",
     "build_description", "fmi2_index", "fmi2_model_description", "fmi2_scalar_names",
-    "fmi3_model_description", "initial_unknowns", "instantiation_token", "knowns",
+    "fmi3_model_description", "fmu_token", "initial_unknowns", "instantiation_token", "knowns",
     "model_description", "unknowns",
 ]
