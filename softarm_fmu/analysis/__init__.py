@@ -1,4 +1,4 @@
-"""Stability analysis of the PD-stop and null-space loops (issue 4).
+"""Stability analysis of the PD-stop and null-space loops, checked against co-simulation.
 
 Modules
 -------
@@ -17,6 +17,10 @@ validation
     Predicted against co-simulated small steps and critical gain multipliers.
 report, cli
     ``softarm analyze``: report.md, report.json and the figures.
+
+May import: every layer below it except studies (bottom, world, controller, fmu, fmi,
+evaluation, sim).  Computation (linearize ... validation) is kept apart from rendering
+(figures, report).
 """
 from __future__ import annotations
 

@@ -214,31 +214,15 @@ class FMUFile:
         return instantiate(self, instance_name, logging_on)
 
 
-_LOADED: dict[tuple[str, float], FMUFile] = {}
+_LOADED: dict[tuple[str, float, int], FMUFile] = {}
 
 
 def load_fmu(path: str | Path) -> FMUFile:
-    """Read and extract the FMU at ``path`` (cached per process by path and mtime)."""
+    """Read and extract the FMU at ``path`` (cached per process by path, mtime and size)."""
     p = Path(path).resolve()
     try:
-        key = (str(p), p.stat().st_mtime)
-    except OSError as exc:
-        raise FMUError(f"FMU {str(p)!r} does not exist") from exc
-    f = _LOADED.get(key)
-    if f is None:
-        f = FMUFile(p)
-        _LOADED[key] = f
-    return f
-
-
-_LOADED: dict[tuple[str, float], FMUFile] = {}
-
-
-def load_fmu(path: str | Path) -> FMUFile:
-    """Read and extract the FMU at ``path`` (cached per process by path and mtime)."""
-    p = Path(path).resolve()
-    try:
-        key = (str(p), p.stat().st_mtime)
+        st = p.stat()
+        key = (str(p), st.st_mtime, st.st_size)
     except OSError as exc:
         raise FMUError(f"FMU {str(p)!r} does not exist") from exc
     f = _LOADED.get(key)

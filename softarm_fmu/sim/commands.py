@@ -7,8 +7,6 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-import numpy as np
-
 from ..errors import FMUError, RunIncomplete
 from ..evaluation.formatting import fmt as _fmt
 from .results import json_default as _json_default
