@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Regenerate the stability analysis of the PD-stop and null-space loops (issue 4).
+"""Regenerate the stability analysis of the PD-stop and null-space loops.
 
 Usage::
 

@@ -17,7 +17,7 @@ one CPU (``os.sched_setaffinity``, where available):
 3. **controller only** — ``Controller.step`` replayed on the inputs recorded in (1),
    without the FMU.
 
-Target (issue 3): at least 5,000 closed-loop steps/s, i.e. 100 x real time at
+Target: at least 5,000 closed-loop steps/s, i.e. 100 x real time at
 dt = 0.02 s.
 """
 from __future__ import annotations

@@ -33,10 +33,10 @@ ACTUATORS: tuple[str, ...] = ("base_x", "base_y", "f1", "f2", "f3", "p")
 #: SI unit of each actuator coordinate.
 Q_UNITS: tuple[str, ...] = ("m", "m", "N", "N", "N", "Pa")
 
-#: Table 1 of the paper (as far as legible, see MODEL.md).
+#: Table 1 of the paper (as far as legible, see docs/model.md#parameters).
 TABLE1 = {"r": 0.015, "E": 60000.0, "p0": 100000.0, "l0": 0.09}
 
-#: Default actuator dynamics and ranges (MODEL.md section 1).
+#: Default actuator dynamics and ranges (docs/model.md#kinematics and #actuator-dynamics).
 TAU_DEFAULT = (0.10, 0.10, 0.05, 0.05, 0.05, 0.10)
 RATE_MAX_DEFAULT = (0.10, 0.10, 20.0, 20.0, 20.0, 1.0e5)
 Q_MIN_DEFAULT = (-1.0, -1.0, 0.0, 0.0, 0.0, 1.0e5)

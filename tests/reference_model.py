@@ -1,12 +1,12 @@
-"""Independent numpy transcription of the SoftArm plant (MODEL.md section 1).
+"""Independent numpy transcription of the SoftArm plant (docs/model.md#kinematics and #actuator-dynamics).
 
 This module is the tests' reference for the C model in ``fmu_src/SoftArm``.  It
-is written directly from the equations of ``../shared/design/MODEL.md`` and
+is written directly from the equations of ``docs/model.md`` and
 shares no code with the FMU or with :mod:`softarm_fmu`:
 
 * bending moment ``M = sum_i r_i x (0, 0, -f_i)`` with
   ``r_i = r (cos(2 pi i / 3), sin(2 pi i / 3), 0)``, i = 1, 2, 3 (the physical
-  sign of MODEL.md, which differs from eq. 1 as printed in the paper);
+  sign of docs/model.md#curvature, which differs from eq. 1 as printed in the paper);
 * curvature vector ``k = (M_y, -M_x) / (E I)``, ``I = pi r^4 / 2``,
   ``kappa = |k|``, ``phi = atan2(k_y, k_x)`` (``phi = 0`` when ``kappa = 0``);
 * length ``l = l0 (1 + F_tot / (E A))``, ``F_tot = (p - p0) A - sum_i f_i``,

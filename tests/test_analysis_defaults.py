@@ -1,4 +1,4 @@
-"""The controller's default gains meet the margins with the FMU's default actuators (issue 4, point 1).
+"""The controller's default gains meet the margins with the FMU's default actuators.
 
 The gains are read from :mod:`softarm_fmu.controller.gains` (what the controller uses), the plant is
 linearised from the FMU.  Requirement: stable, GM >= 6 dB, PM >= 45 deg, delay margin >= 2

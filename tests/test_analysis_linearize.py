@@ -1,4 +1,4 @@
-"""The plant linearised from the FMU itself (issue 4, point 3).
+"""The plant linearised from the FMU itself.
 
 * ``C`` (from the FMU's Model Exchange directional derivatives) equals the FMU's own ``J``
   output at the operating point to 1e-9, at straight, bent and random configurations, FMI

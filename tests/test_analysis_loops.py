@@ -1,4 +1,4 @@
-"""The loops of softarm_fmu.analysis.loops against closed-form references (issue 4, point 4).
+"""The loops of softarm_fmu.analysis.loops against closed-form references.
 
 A synthetic operating point (a random full-rank Jacobian in range-scaled units, the
 default actuator ranges and time constants) keeps these tests free of the FMU.  With the

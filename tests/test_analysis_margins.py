@@ -1,4 +1,4 @@
-"""Margins of discrete loops against independent computations (issue 4, point 4).
+"""Margins of discrete loops against independent computations.
 
 The loops here are written down as polynomials, independently of the state-space code of
 ``softarm_fmu.analysis.loops``: a single first-order lag ``g(z) = (1 - a)/(z - a)`` behind

@@ -1,4 +1,4 @@
-"""The analysis predicts the co-simulation (issue 4, point 2) and the delays it assumes.
+"""The analysis predicts the co-simulation and the delays it assumes.
 
 Co-simulations run the FMU through the project's master (softarm_fmu.sim.cosim.simulate).
 

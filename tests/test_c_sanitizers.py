@@ -1,7 +1,7 @@
 """The C test driver ``tests/c/driver.c`` under AddressSanitizer and UBSan.
 
 The driver links the FMU sources directly (no shared library, no dlopen) and
-exercises the physics against an independent transcription of MODEL.md
+exercises the physics against an independent transcription of docs/model.md
 section 1 and central differences, and the whole FMI API of one version:
 Co-Simulation and Model Exchange, error paths (illegal call sequences,
 invalid values, NULL pointers, unknown value references, corrupted FMU

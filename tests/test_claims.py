@@ -1,4 +1,4 @@
-"""The paper's claims (issue 3, points 1-5) on the built-in scenarios, through FMI 2.0 and 3.0,
+"""The paper's claims on the built-in scenarios, through FMI 2.0 and 3.0,
 with default and ideal actuators.
 
 Each (scenario, controller, FMI version, ideal, lambda) is co-simulated once per
@@ -20,7 +20,7 @@ from softarm_fmu.studies.claims import RunKey
 
 VARIANTS = [pytest.param(fmi, ideal, id=f"fmi{fmi}-{'ideal' if ideal else 'default'}")
             for fmi, ideal in claims.VARIANTS]
-STALL_SPEED = 1e-3  # m/s (issue 3: "speed below 1 mm/s for 2 s")
+STALL_SPEED = 1e-3  # m/s (the stall criterion: "speed below 1 mm/s for 2 s")
 STALL_TIME = 2.0  # s
 
 
@@ -78,7 +78,7 @@ def _outside_range_s(o) -> float:
 
 
 def _length_from_state(o) -> np.ndarray:
-    """l = l0 (1 + ((p - p0) A - sum f) / (E A)) from the recorded actuator states (MODEL.md section 1)."""
+    """l = l0 (1 + ((p - p0) A - sum f) / (E A)) from the recorded actuator states (docs/model.md#kinematics and #actuator-dynamics)."""
     p, q = o.result.plant, np.asarray(o.result.rec.q)
     A = np.pi * p.r ** 2
     return p.l0 * (1.0 + ((q[:, 5] - p.p0) * A - q[:, 2:5].sum(axis=1)) / (p.E * A))

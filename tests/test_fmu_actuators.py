@@ -1,7 +1,7 @@
-"""Actuator dynamics of the FMU (issue 2, point 3).
+"""Actuator dynamics of the FMU.
 
 Each actuator: set-point clamped into ``[q_min, q_max]``, then
-``dq/dt = clip((u_c - q)/tau, -R, R)`` (MODEL.md section 1).  The FMU must
+``dq/dt = clip((u_c - q)/tau, -R, R)`` (docs/model.md#kinematics and #actuator-dynamics).  The FMU must
 integrate this exactly (closed form), so that
 
 * one Co-Simulation step of 1 s gives the same state as 50 steps of 0.02 s
@@ -201,7 +201,7 @@ def test_ideal_actuator(fmu_file: FMUFile) -> None:
 
 
 def test_ideal_actuator_ignores_rate_limit(fmu_file: FMUFile) -> None:
-    """MODEL.md section 1: "tau_j = 0 means ideal (state = clamped set-point)" -- also when
+    """docs/model.md#kinematics and #actuator-dynamics: "tau_j = 0 means ideal (state = clamped set-point)" -- also when
     rate_max keeps its default (as ``softarm run --ideal`` sets only tau)."""
     u = np.array([0.5, -0.5, 4.0, 0.0, 2.0, 2.4e5])
     qs, _, _ = run_steps(fmu_file, {"tau": np.zeros(6)}, u, [0.02])

@@ -8,7 +8,7 @@ derivative is ``sensitivity = (d v_unknown / d v_known)^T seed``:
   complex-step Jacobian of :mod:`reference_model` (1e-12 relative), at random,
   straight and nearly straight configurations;
 * of ``der(q)`` with respect to ``q`` and ``q_cmd``: the piecewise-linear law
-  of MODEL.md section 1 (``-1/tau``, ``+1/tau``, 0 where rate-limited or clamped);
+  of docs/model.md#kinematics and #actuator-dynamics (``-1/tau``, ``+1/tau``, 0 where rate-limited or clamped);
 * of several unknowns with respect to both knowns at once: the transpose of
   the directional derivatives (``<seed, A v> = <A^T seed, v>`` for every unit
   ``v``), 1e-13 relative;

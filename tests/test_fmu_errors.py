@@ -1,4 +1,4 @@
-"""Bad use of the FMU (issue 2, point 6): an FMI error status and a logged message
+"""Bad use of the FMU: an FMI error status and a logged message
 naming the offending variable, never a crash of the host.
 
 Each case runs the calls of a normal start-up (set the value, enter and exit

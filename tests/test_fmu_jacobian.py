@@ -1,4 +1,4 @@
-"""The FMU's Jacobian J = d x_tip / d q (issue 2, point 2).
+"""The FMU's Jacobian J = d x_tip / d q.
 
 * J agrees with central differences of ``x_tip`` -- of the reference model
   (at 1000+ configurations) and of the FMU's own ``x_tip`` -- everywhere,

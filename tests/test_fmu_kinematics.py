@@ -1,7 +1,7 @@
-"""The FMU's configuration outputs against the independent reference (issue 2, point 1).
+"""The FMU's configuration outputs against the independent reference.
 
 ``kappa``, ``phi``, ``length``, ``x_tip``, ``t_tip`` and ``body`` must agree
-with :mod:`reference_model` (a numpy transcription of MODEL.md section 1) to
+with :mod:`reference_model` (a numpy transcription of docs/model.md#kinematics and #actuator-dynamics) to
 1e-12 relative at >= 1000 random configurations spread over the full actuator
 ranges, at the corners of the range box and at exactly straight
 configurations (equal tendon tensions), for FMI 2.0 and 3.0.
@@ -172,7 +172,7 @@ def test_non_default_parameters(fmu_file: FMUFile) -> None:
 
 
 def test_tendon_three_pulls_towards_plus_x(fmu_file: FMUFile) -> None:
-    """Pulling tendon 3 alone bends the tip towards +x (MODEL.md's physical sign)."""
+    """Pulling tendon 3 alone bends the tip towards +x (docs/model.md#conventions: the physical sign)."""
     f3 = np.linspace(0.05, 5.0, 40)
     qs = np.zeros((len(f3), 6))
     qs[:, 0], qs[:, 1] = 0.3, -0.2

@@ -1,4 +1,4 @@
-"""Model Exchange vs Co-Simulation, FMI 2.0 vs FMI 3.0 (issue 2, point 4).
+"""Model Exchange vs Co-Simulation, FMI 2.0 vs FMI 3.0.
 
 * Model Exchange integrated by fmpy's CVode (``relative_tolerance = 1e-10``)
   and the FMU's own Co-Simulation give the same trajectory to 1e-6 for a

@@ -5,7 +5,7 @@ only in Initialization Mode and Event Mode.  The FMU keeps ``saturated`` frozen
 in Continuous-Time Mode and brings the importer to Event Mode at every change:
 
 * time events at the predicted end of each rate-limited ramp (inputs held
-  constant: ``t1 = (|u_c - q| - R tau) / R``, MODEL.md section 1);
+  constant: ``t1 = (|u_c - q| - R tau) / R``, docs/model.md#kinematics and #actuator-dynamics);
 * step events (``CompletedIntegratorStep`` returns ``enterEventMode``) when the
   pattern at an accepted point differs from the stored one (a state set by the
   importer, an input changed in Continuous-Time Mode).

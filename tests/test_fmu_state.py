@@ -1,4 +1,4 @@
-"""FMU state: restore after an error, serialise into a fresh instance (issue 2, point 6).
+"""FMU state: restore after an error, serialise into a fresh instance.
 
 * A state saved with get-FMU-state before an error (non-finite set-point,
   fixed parameter set after initialisation) restores with set-FMU-state and

@@ -1,4 +1,4 @@
-"""External tools accept the SoftArm FMUs (issue 2, point 5) and ``softarm validate`` reports them.
+"""External tools accept the SoftArm FMUs and ``softarm validate`` reports them.
 
 * ``fmpy validate`` (the command line a user runs) prints "No problems found" for both FMUs;
 * ``fmutool -check`` (fmu-manipulation-toolbox) exits 0 for both;

@@ -111,7 +111,7 @@ static void store_kin(double *real, const sa_kin *k)
 }
 
 /* Start values of the Float64 storage, indexed by value reference: the only
- * source of defaults (Table 1, MODEL.md section 1), generated into vr.h from
+ * source of defaults (Table 1, docs/model.md#kinematics and #actuator-dynamics), generated into vr.h from
  * softarm_fmu/variables.py.  The size check catches a table of the wrong
  * length (C would zero-fill a short one silently). */
 static const double START_FLOAT64[] = SOFTARM_START_FLOAT64;

@@ -297,7 +297,7 @@ static double actuator_rate(double q, double uc, double tau, double R, int *limi
         *limited = 0;
         return v;
     }
-    /* ideal actuator (MODEL.md: state = clamped set-point, whatever R): it
+    /* ideal actuator (docs/model.md#ideal-actuator: state = clamped set-point, whatever R): it
      * jumps, so it has no finite rate; reported as 0 (CS only, ME rejects
      * tau = 0) */
     (void)R;

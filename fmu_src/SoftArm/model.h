@@ -4,7 +4,7 @@
  * base, with first-order, rate-limited, range-limited actuators.
  *
  * No FMI in here: this is plain C99 used by the FMI 2.0 and 3.0 glue and by
- * the C test driver.  The equations are those of MODEL.md section 1 (the
+ * the C test driver.  The equations are those of docs/model.md (kinematics, actuator dynamics; the
  * project's decisions where the paper is garbled or ambiguous):
  *
  *   q = [x_b, y_b, f1, f2, f3, p]                    (this order everywhere)
@@ -30,7 +30,7 @@
  * Actuator j with set-point u_j (held constant over a co-simulation step):
  *   u_c = clamp(u_j, q_min_j, q_max_j)
  *   dq_j/dt = clip((u_c - q_j)/tau_j, -R_j, R_j),   R_j = rate_max_j, 0 = none
- *   tau_j = 0: ideal actuator (MODEL.md: "state = clamped set-point"): in
+ *   tau_j = 0: ideal actuator (docs/model.md#ideal-actuator: "state = clamped set-point"): in
  *   co-simulation q_j = u_c after every step, whatever R_j; the rate limit
  *   only acts together with a lag.  Model Exchange needs tau_j > 0.
  */

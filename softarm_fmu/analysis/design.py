@@ -1,6 +1,6 @@
 """Design criteria for the PD-stop and null-space gains (the paper gives none), and a search.
 
-The requirement of issue 4 is GM >= 6 dB, PM >= 45 deg and a delay margin >= 2 samples.
+The design requirement (docs/gains.md) is GM >= 6 dB, PM >= 45 deg and a delay margin >= 2 samples.
 The gains are chosen to satisfy more, so that the requirement survives slower actuators
 than modelled:
 

@@ -1,6 +1,6 @@
 """The PD-stop and null-space loops as discrete-time systems at the controller's period.
 
-The loops are those of the controller contract (MODEL.md section 2 and the agreed step
+The loops are those of the controller contract (docs/model.md#control-step and the agreed step
 order), closed around the plant linearised from the FMU (:mod:`.linearize`).  Per control
 period ``dt`` the controller, given the measurements ``x_k = x_tip(t_k)`` and ``q_k``, does
 

@@ -21,7 +21,7 @@ if TYPE_CHECKING:  # pragma: no cover - annotations only
 
 __all__ = ["GainMap", "pd_map", "null_map", "plot_map", "REQUIRED"]
 
-#: The requirement of issue 4: GM [dB], PM [deg], delay margin [samples].
+#: The design requirement (docs/gains.md): GM [dB], PM [deg], delay margin [samples].
 REQUIRED = {"gm_db": 6.0, "pm_deg": 45.0, "delay_samples": 2.0}
 
 

@@ -28,7 +28,7 @@ MFI (eq. 12-13)
     perpendicular rather than by rounding noise in a symmetric head-on
     approach.
 
-EFP baseline (MODEL.md section 2)
+EFP baseline (docs/model.md#navigation)
     ``F_e = -c_e (1/|r_o| - 1/r_l) r_o / |r_o|^3``: a repulsive Coulomb-like
     field that vanishes continuously at ``r_l``.
 
@@ -72,7 +72,7 @@ large but finite force.  The controller integrates the MFI field exactly over
 each step (:func:`mfi_turn`, a pure turn of the velocity) and adds the EFP
 field explicitly (``xdot + F_e dt``, ``|F_e|`` capped at ``EFP_CAP K_v v_d``).
 
-Decisions beyond the paper (MODEL.md leaves them open or does not mention them):
+Decisions beyond the paper (docs/model.md#decisions-beyond-the-paper):
 
 * the head-on replacement current above;
 * MFI acts only while the tip approaches the obstacle (``xdot . r_o > 0``);
@@ -278,7 +278,7 @@ def efp_force(r_o: Sequence[float] | None, c_e: float, r_l: float,
     """Electric-field baseline ``F_e = -c_e (1/d - 1/r_l) n / d^2`` (zero beyond ``r_l``).
 
     ``n = r_o/|r_o|`` and ``d`` the scaled clearance of :func:`clearance`
-    (``radius = 0``: ``|r_o|``, MODEL.md's ``-c_e (1/|r_o| - 1/r_l) r_o / |r_o|^3``).
+    (``radius = 0``: ``|r_o|``, docs/model.md#efp-baseline: ``-c_e (1/|r_o| - 1/r_l) r_o / |r_o|^3``).
 
     ``max_norm`` optionally caps ``|F_e|`` (the controller passes
     ``EFP_CAP K_v v_d``, four times the force that stops the tip, so that a

@@ -1,4 +1,4 @@
-"""The navigation controller of the paper (MODEL.md section 2), one call per step.
+"""The navigation controller of the paper (docs/model.md#navigation), one call per step.
 
 The controller runs outside the FMU.  Each communication step the master
 reads the plant's measured actuator state ``q``, tip position ``x_tip``,

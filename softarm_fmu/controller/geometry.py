@@ -7,7 +7,7 @@ work on plain Python floats: tuples ``Vec3 = (x, y, z)`` and row-major
 3-vectors.  Every function also accepts NumPy arrays as input (anything
 indexable by 0, 1, 2); wrap results with ``numpy.array`` where needed.
 
-Singular cases handled here (MODEL.md section 2):
+Singular cases handled here (docs/model.md#navigation):
 
 * :func:`rotation_onto` -- the paper's Rodrigues form
   ``R = I + w^ + w^2 / (1 + cos phi)``, ``w = r_ref x d``, is singular when

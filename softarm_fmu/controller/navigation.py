@@ -1,4 +1,4 @@
-"""Go-to-goal navigation of the tip (paper eq. 7-11, MODEL.md section 2).
+"""Go-to-goal navigation of the tip (paper eq. 7-11, docs/model.md#navigation).
 
 The controller shapes a task-space "force" ``F`` that is integrated into the
 commanded tip velocity, ``xdot <- xdot + F dt``.  Far from the goal

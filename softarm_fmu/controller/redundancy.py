@@ -1,4 +1,4 @@
-"""Redundancy resolution with null-space targets (paper eq. 14-18, MODEL.md section 2).
+"""Redundancy resolution with null-space targets (paper eq. 14-18, docs/model.md#navigation).
 
 Six actuators (base x, y, three tendons, pressure) move a 3-D tip:
 

@@ -2,7 +2,7 @@
 
 The sensor sees obstacles whose surface is closer than its range ``r_l`` to the
 tip and reports ``r_o``, the vector from the tip to the closest point of the
-closest of them (MODEL.md section 2), or ``None`` when nothing is in range.
+closest of them (docs/model.md#navigation), or ``None`` when nothing is in range.
 
 Inside a solid obstacle (a collision) the vector to the closest surface point
 points *out* of the obstacle, which would turn the avoidance fields around.

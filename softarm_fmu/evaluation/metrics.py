@@ -74,7 +74,7 @@ STALL_SPEED_M_S = 1e-3
 #: How long it must not move, away from the goal, to count as stalled [s].
 STALL_TIME_S = 2.0
 
-#: The keys ``metrics.json`` holds at least (issue 3).
+#: The keys ``metrics.json`` holds at least.
 METRIC_KEYS: tuple[str, ...] = (
     "scenario", "controller", "goals_total", "goals_reached", "success", "collision", "stalled",
     "time_to_goals_s", "final_error_m", "min_tip_clearance_m", "min_body_clearance_m",

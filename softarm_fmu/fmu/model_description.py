@@ -93,7 +93,7 @@ def knowns(v: Variable, k: int) -> list[Known]:
 
     All the knowns an element may depend on: states, inputs and parameters
     (the parameters matter only in Initialization Mode).  The list follows
-    MODEL.md section 1: the curvature vector depends on the tendon tensions,
+    docs/model.md#kinematics and #actuator-dynamics: the curvature vector depends on the tendon tensions,
     the length also on the pressure, the tip and the backbone translate with
     the base; ``J``'s base columns are constant (1 or 0); each actuator state
     derivative depends on its own actuator only.

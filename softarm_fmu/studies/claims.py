@@ -1,4 +1,4 @@
-"""The paper's claims (issue 3, "What must hold" 1-5) as measured checks.
+"""The paper's claims (stall, clearance, goals, smoothness, length band) as measured checks.
 
 Each claim is evaluated on co-simulated runs of the built-in scenarios and
 returns a :class:`ClaimResult`: the claim's id and description, the runs

@@ -5,7 +5,7 @@
  *   -DSA_DRIVER_FMI=2 with model.c fmu_instance.c fmi2Functions.c
  *   -DSA_DRIVER_FMI=3 with model.c fmu_instance.c fmi3Functions.c
  * and run under -fsanitize=address,undefined.  It exercises the physics
- * (against an independent transcription of MODEL.md section 1 and central
+ * (against an independent transcription of docs/model.md#kinematics and #actuator-dynamics and central
  * differences), the whole FMI API of that version (CS and ME), the error
  * paths (illegal call sequences, invalid values, NULL pointers, unknown value
  * references, corrupted FMU states), FMU state save/restore and
@@ -383,7 +383,7 @@ static int h_set_elem(H *h, unsigned vr, unsigned n, const double *others, unsig
 }
 
 /* ------------------------------------------------------------------------ */
-/* Independent transcription of MODEL.md section 1                          */
+/* Independent transcription of docs/model.md#kinematics and #actuator-dynamics                          */
 /* ------------------------------------------------------------------------ */
 
 typedef struct {
@@ -664,7 +664,7 @@ static void test_physics(void)
     }
     {
         /* ideal actuators (tau = 0): state = clamped set-point, with and
-         * without a rate limit (MODEL.md section 1) */
+         * without a rate limit (docs/model.md#kinematics and #actuator-dynamics) */
         sa_params pi = p;
         double qi[6], u[6], der[6];
         int sat[6];
