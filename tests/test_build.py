@@ -113,8 +113,9 @@ def test_fmi3_build_description(fmu_paths):
 
 
 def test_stamp_and_token(fmu_paths):
-    token = md.instantiation_token(build.content_digest())
+    content = build.content_digest()
     for v, fmu in fmu_paths.items():
+        token = build.fmu_token(v, content)
         stamp = json.loads(build.stamp_path(fmu).read_text())
         assert stamp["token"] == token and stamp["fmi_version"] == v
         assert read_model_description(str(fmu)).guid == token
@@ -144,7 +145,7 @@ def test_source_change_rebuilds_with_a_new_token(tmp_path, src_copy, compile_cal
     fmu2 = build.build_fmu(3, out)
     assert fmu2 == fmu and len(compile_calls) == 2
     new_token = read_model_description(str(fmu2)).guid
-    assert new_token != token and new_token == md.instantiation_token(build.content_digest(src_copy))
+    assert new_token != token and new_token == build.fmu_token(3, build.content_digest(src_copy), src_copy)
     with zipfile.ZipFile(fmu2) as zf:
         assert zf.read("sources/model.c").endswith(b"/* an edit */\n")
 

@@ -32,7 +32,7 @@ def analyze(params: list[str] | None = None, out: str | Path | None = None, quic
     """
     from ..fmu.build import build_fmu
     from ..controller.gains import Gains, gains_from_overrides
-    from ..resources import project_root
+    from ..resources import checkout_root
     from ..sim.run import parse_params
     from .report import run_analysis, write_report
 
@@ -40,7 +40,7 @@ def analyze(params: list[str] | None = None, out: str | Path | None = None, quic
     gains = gains_from_overrides(gain_over, Gains())
     path = Path(fmu) if fmu is not None else build_fmu(2)
     a = run_analysis(path, gains, plant, quick=quick, show_progress=show_progress)
-    dest = Path(out) if out is not None else project_root() / "out" / "analysis"
+    dest = Path(out) if out is not None else (checkout_root() or Path.cwd()) / "out" / "analysis"
     return write_report(a, dest)
 
 
