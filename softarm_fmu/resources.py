@@ -166,5 +166,27 @@ def default_build_dir() -> Path:
 __all__ = [
     "DATA_DIRNAME", "DEFAULT_MODEL", "PACKAGE_DIR", "checkout_root", "data_root",
     "default_build_dir", "fmu_src_dir", "fmu_src_root", "is_installed", "models_dir",
-    "package_data_dir", "project_root", "scenarios_dir", "user_cache_dir",
+    "package_data_dir", "project_root", "scenarios_dir", "source_commit", "user_cache_dir",
 ]
+
+
+def source_commit() -> str:
+    """Short commit of the checkout the package runs from (``+`` if tracked files differ), or the version.
+
+    Generated documents carry it beside the command that made them.
+    """
+    import subprocess
+
+    from . import __version__
+
+    root = checkout_root()
+    if root is None or not (root / ".git").exists():
+        return f"softarm-fmu {__version__}"
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return f"softarm-fmu {__version__}"
+    return head + ("+" if dirty else "")

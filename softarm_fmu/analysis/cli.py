@@ -40,6 +40,11 @@ def analyze(params: list[str] | None = None, out: str | Path | None = None, quic
     gains = gains_from_overrides(gain_over, Gains())
     path = Path(fmu) if fmu is not None else build_fmu(2)
     a = run_analysis(path, gains, plant, quick=quick, show_progress=show_progress)
+    from ..resources import source_commit
+
+    a.data["generated"] = {"command": " ".join(["softarm analyze", *(["--quick"] if quick else []),
+                                                *(f"--param {p}" for p in (params or []))]),
+                           "commit": source_commit()}
     dest = Path(out) if out is not None else (checkout_root() or Path.cwd()) / "out" / "analysis"
     return write_report(a, dest)
 
