@@ -1,6 +1,7 @@
 /*
  * fmi2Functions.c - FMI 2.0 interface of the SoftArm FMU (Model Exchange and
- * Co-Simulation in one binary).  A thin adapter over fmu_instance.c: the
+ * Co-Simulation in one binary).  A thin adapter over the generic glue
+ * (fmu_instance.h): the
  * call-sequence checks, argument checks and the mapping of FMI 2.0 scalar
  * value references (element k of an array variable has VR base + k).
  *
@@ -27,18 +28,6 @@ typedef struct {
     fmi2ComponentEnvironment env;
 } fmi2_inst;
 
-/* Modes (FMI 2.0 names: StepComplete = SA_STEP_MODE). */
-#define I_ SA_INSTANTIATED
-#define N_ SA_INIT_MODE
-#define E_ SA_EVENT_MODE
-#define C_ SA_CONT_MODE
-#define S_ SA_STEP_MODE
-#define T_ SA_TERMINATED
-#define X_ SA_ERROR_MODE
-
-#define MASK_GET (N_ | E_ | C_ | S_ | T_ | X_)
-#define MASK_SET (I_ | N_ | E_ | C_ | S_)
-
 /* The FMI 2.0 logger treats the message as a printf format: escape '%'. */
 static void emit2(void *host, sa_status st, const char *category, const char *message)
 {
@@ -64,13 +53,14 @@ static sa_instance *get_inst(fmi2Component c)
     return &w->in;
 }
 
-/* Instance and call-sequence check at the top of every function. */
-#define BEGIN(fname, mask)                         \
-    static const char fn[] = fname;                \
+/* Instance and call-sequence check at the top of every function (the
+ * modes it may be called in: MASK_<name>, fmu_modes.h). */
+#define BEGIN(fname)                               \
+    static const char fn[] = #fname;               \
     sa_instance *in = get_inst(c);                 \
     if (!in)                                       \
         return fmi2Error;                          \
-    if (!sa_allowed(in, (mask), fn))               \
+    if (!sa_allowed(in, MASK_##fname, fn))         \
         return fmi2Error
 
 #define REQUIRE(iface)                             \
@@ -90,7 +80,7 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
-    BEGIN("fmi2SetDebugLogging", SA_ANY_MODE);
+    BEGIN(fmi2SetDebugLogging);
     return (fmi2Status)sa_set_debug_logging(in, fn, loggingOn, nCategories, categories);
 }
 
@@ -100,9 +90,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean loggingOn)
 {
     fmi2_inst *w;
-    (void)fmuGUID;
-    (void)fmuResourceLocation;
-    (void)visible;
+    sa_config cfg;
+    (void)fmuGUID; (void)fmuResourceLocation; (void)visible;
     if (!functions)
         return NULL;
     if (!instanceName || !*instanceName) {
@@ -135,23 +124,27 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         w->free_memory = functions->freeMemory;
     }
     w->env = functions->componentEnvironment;
-    sa_instance_init(&w->in, 2, fmuType == fmi2ModelExchange ? SA_MODEL_EXCHANGE : SA_CO_SIMULATION,
-                     instanceName, loggingOn, emit2, w);
+    cfg.fmi_version = 2;
+    cfg.type = fmuType == fmi2ModelExchange ? SA_MODEL_EXCHANGE : SA_CO_SIMULATION;
+    cfg.event_mode_used = 0;
+    sa_instance_init(&w->in, &cfg, instanceName, loggingOn, emit2, w);
     sa_log_event(&w->in, "fmi2Instantiate: %s instance \"%s\"",
                  fmuType == fmi2ModelExchange ? "Model Exchange" : "Co-Simulation", w->in.name);
     return w;
 }
 
-static void *alloc2(fmi2_inst *w, size_t size)
+static void *alloc2(void *ctx, size_t size)
 {
+    fmi2_inst *w = (fmi2_inst *)ctx;
     void *p = w->allocate_memory ? w->allocate_memory(1, size) : calloc(1, size);
     if (p)
         memset(p, 0, size);
     return p;
 }
 
-static void free2(fmi2_inst *w, void *p)
+static void free2(void *ctx, void *p)
 {
+    fmi2_inst *w = (fmi2_inst *)ctx;
     if (w->free_memory)
         w->free_memory(p);
     else
@@ -170,11 +163,8 @@ void fmi2FreeInstance(fmi2Component c)
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
-    BEGIN("fmi2SetupExperiment", I_);
-    (void)toleranceDefined;
-    (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
+    BEGIN(fmi2SetupExperiment);
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
     if (!isfinite(startTime))
         return (fmi2Status)sa_fail(in, "%s: startTime must be finite", fn);
     in->s.time = startTime;
@@ -183,25 +173,25 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    BEGIN("fmi2EnterInitializationMode", I_);
+    BEGIN(fmi2EnterInitializationMode);
     return (fmi2Status)sa_enter_init(in, fn, in->s.time);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    BEGIN("fmi2ExitInitializationMode", N_);
+    BEGIN(fmi2ExitInitializationMode);
     return (fmi2Status)sa_exit_init(in, fn);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    BEGIN("fmi2Terminate", E_ | C_ | S_);
+    BEGIN(fmi2Terminate);
     return (fmi2Status)sa_terminate(in);
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
-    BEGIN("fmi2Reset", SA_ANY_MODE);
+    BEGIN(fmi2Reset);
     sa_instance_reset(in);
     sa_log_event(in, "%s: back to Instantiated with start values", fn);
     return fmi2OK;
@@ -212,7 +202,7 @@ fmi2Status fmi2Reset(fmi2Component c)
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
 {
     size_t i;
-    BEGIN("fmi2GetReal", MASK_GET);
+    BEGIN(fmi2GetReal);
     if (nvr == 0)
         return fmi2OK;
     NONNULL(vr, "vr[]");
@@ -225,7 +215,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
 {
-    BEGIN("fmi2GetInteger", MASK_GET);
+    BEGIN(fmi2GetInteger);
     (void)value;
     if (nvr == 0)
         return fmi2OK;
@@ -236,7 +226,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
 {
     size_t i;
-    BEGIN("fmi2GetBoolean", MASK_GET);
+    BEGIN(fmi2GetBoolean);
     if (nvr == 0)
         return fmi2OK;
     NONNULL(vr, "vr[]");
@@ -252,7 +242,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
 {
-    BEGIN("fmi2GetString", MASK_GET);
+    BEGIN(fmi2GetString);
     (void)value;
     if (nvr == 0)
         return fmi2OK;
@@ -263,7 +253,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
     size_t i;
-    BEGIN("fmi2SetReal", MASK_SET);
+    BEGIN(fmi2SetReal);
     if (nvr == 0)
         return fmi2OK;
     NONNULL(vr, "vr[]");
@@ -279,7 +269,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
 {
-    BEGIN("fmi2SetInteger", MASK_SET);
+    BEGIN(fmi2SetInteger);
     (void)value;
     if (nvr == 0)
         return fmi2OK;
@@ -289,7 +279,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
 {
-    BEGIN("fmi2SetBoolean", MASK_SET);
+    BEGIN(fmi2SetBoolean);
     (void)value;
     if (nvr == 0)
         return fmi2OK;
@@ -299,7 +289,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
 {
-    BEGIN("fmi2SetString", MASK_SET);
+    BEGIN(fmi2SetString);
     (void)value;
     if (nvr == 0)
         return fmi2OK;
@@ -311,48 +301,29 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    sa_snapshot *s;
-    BEGIN("fmi2GetFMUstate", SA_ANY_MODE);
+    BEGIN(fmi2GetFMUstate);
     NONNULL(FMUstate, "FMUstate");
-    s = (sa_snapshot *)*FMUstate;
-    if (s) {
-        if (s->magic != SA_STATE_MAGIC)
-            return (fmi2Status)sa_fail(in, "%s: *FMUstate is not a state returned by this FMU", fn);
-    } else {
-        s = (sa_snapshot *)alloc2((fmi2_inst *)c, sizeof *s);
-        if (!s)
-            return (fmi2Status)sa_fail(in, "%s: out of memory", fn);
-    }
-    sa_snapshot_take(in, s);
-    *FMUstate = s;
-    return fmi2OK;
+    return (fmi2Status)sa_state_get(in, fn, FMUstate, alloc2, c);
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
-    BEGIN("fmi2SetFMUstate", SA_ANY_MODE);
+    BEGIN(fmi2SetFMUstate);
     NONNULL(FMUstate, "FMUstate");
-    if (sa_snapshot_check(in, fn, (const sa_snapshot *)FMUstate) != SA_OK)
-        return fmi2Error;
-    sa_snapshot_restore(in, (const sa_snapshot *)FMUstate);
-    return fmi2OK;
+    return (fmi2Status)sa_state_set(in, fn, FMUstate);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    BEGIN("fmi2FreeFMUstate", SA_ANY_MODE);
+    BEGIN(fmi2FreeFMUstate);
     NONNULL(FMUstate, "FMUstate");
-    if (*FMUstate) {
-        ((sa_snapshot *)*FMUstate)->magic = 0;
-        free2((fmi2_inst *)c, *FMUstate);
-        *FMUstate = NULL;
-    }
+    sa_state_free(FMUstate, free2, c);
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
-    BEGIN("fmi2SerializedFMUstateSize", SA_ANY_MODE);
+    BEGIN(fmi2SerializedFMUstateSize);
     NONNULL(FMUstate, "FMUstate");
     NONNULL(size, "size");
     *size = sa_serialized_size();
@@ -362,7 +333,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                  size_t size)
 {
-    BEGIN("fmi2SerializeFMUstate", SA_ANY_MODE);
+    BEGIN(fmi2SerializeFMUstate);
     NONNULL(FMUstate, "FMUstate");
     return (fmi2Status)sa_serialize(in, fn, (const sa_snapshot *)FMUstate,
                                     (unsigned char *)serializedState, size);
@@ -371,23 +342,10 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate)
 {
-    sa_snapshot tmp, *s;
-    BEGIN("fmi2DeSerializeFMUstate", SA_ANY_MODE);
+    BEGIN(fmi2DeSerializeFMUstate);
     NONNULL(FMUstate, "FMUstate");
-    if (sa_deserialize(in, fn, (const unsigned char *)serializedState, size, &tmp) != SA_OK)
-        return fmi2Error;
-    s = (sa_snapshot *)*FMUstate;
-    if (s) {
-        if (s->magic != SA_STATE_MAGIC)
-            return (fmi2Status)sa_fail(in, "%s: *FMUstate is not a state returned by this FMU", fn);
-    } else {
-        s = (sa_snapshot *)alloc2((fmi2_inst *)c, sizeof *s);
-        if (!s)
-            return (fmi2Status)sa_fail(in, "%s: out of memory", fn);
-    }
-    memcpy(s, &tmp, sizeof tmp);
-    *FMUstate = s;
-    return fmi2OK;
+    return (fmi2Status)sa_state_deserialize(in, fn, (const unsigned char *)serializedState, size,
+                                            FMUstate, alloc2, c);
 }
 
 /* ---- directional derivatives ------------------------------------------ */
@@ -396,11 +354,11 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[])
 {
-    double dq[SA_NQ] = {0}, du[SA_NQ] = {0}, out[SOFTARM_N_FLOAT64];
+    double seed[SOFTARM_N_FLOAT64] = {0}, out[SOFTARM_N_FLOAT64];
     size_t i;
     char el[64];
     unsigned elem;
-    BEGIN("fmi2GetDirectionalDerivative", MASK_GET);
+    BEGIN(fmi2GetDirectionalDerivative);
     if (nUnknown == 0)
         return fmi2OK;
     NONNULL(vUnknown_ref, "vUnknown_ref[]");
@@ -416,10 +374,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
             return (fmi2Status)sa_fail(in, "%s: vKnown_ref[%u] = %u (%s) is not a state q or input q_cmd",
                                        fn, (unsigned)i, v, el);
         }
-        if (v >= SOFTARM_VR_q && v < SOFTARM_VR_q + SA_NQ)
-            dq[v - SOFTARM_VR_q] += dvKnown[i];
-        else
-            du[v - SOFTARM_VR_q_cmd] += dvKnown[i];
+        seed[v] += dvKnown[i];
     }
     for (i = 0; i < nUnknown; ++i) {
         const unsigned v = vUnknown_ref[i];
@@ -429,7 +384,8 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                        fn, (unsigned)i, v, el);
         }
     }
-    sa_dirder_all(in, dq, du, out);
+    if (sa_dirder_all(in, fn, seed, out) != SA_OK)
+        return fmi2Error;
     for (i = 0; i < nUnknown; ++i)
         dvUnknown[i] = out[vUnknown_ref[i]];
     return fmi2OK;
@@ -439,7 +395,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 
 fmi2Status fmi2EnterEventMode(fmi2Component c)
 {
-    BEGIN("fmi2EnterEventMode", E_ | C_);
+    BEGIN(fmi2EnterEventMode);
     REQUIRE(SA_MODEL_EXCHANGE);
     sa_enter_event_mode(in);
     return fmi2OK;
@@ -449,10 +405,11 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 {
     int defined;
     double next;
-    BEGIN("fmi2NewDiscreteStates", E_);
+    BEGIN(fmi2NewDiscreteStates);
     REQUIRE(SA_MODEL_EXCHANGE);
     NONNULL(eventInfo, "eventInfo");
-    sa_new_discrete_states(in, &defined, &next);
+    if (sa_new_discrete_states(in, fn, &defined, &next) != SA_OK)
+        return fmi2Error;
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
@@ -464,16 +421,15 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
 {
-    BEGIN("fmi2EnterContinuousTimeMode", E_);
+    BEGIN(fmi2EnterContinuousTimeMode);
     REQUIRE(SA_MODEL_EXCHANGE);
-    sa_enter_continuous_mode(in);
-    return fmi2OK;
+    return (fmi2Status)sa_enter_continuous_mode(in, fn);
 }
 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
 {
-    BEGIN("fmi2CompletedIntegratorStep", C_);
+    BEGIN(fmi2CompletedIntegratorStep);
     REQUIRE(SA_MODEL_EXCHANGE);
     (void)noSetFMUStatePriorToCurrentPoint;
     NONNULL(enterEventMode, "enterEventMode");
@@ -485,28 +441,28 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
 {
-    BEGIN("fmi2SetTime", E_ | C_);
+    BEGIN(fmi2SetTime);
     REQUIRE(SA_MODEL_EXCHANGE);
     return (fmi2Status)sa_set_time(in, fn, time);
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
 {
-    BEGIN("fmi2SetContinuousStates", E_ | C_);
+    BEGIN(fmi2SetContinuousStates);
     REQUIRE(SA_MODEL_EXCHANGE);
     return (fmi2Status)sa_set_states(in, fn, x, nx);
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
 {
-    BEGIN("fmi2GetDerivatives", N_ | E_ | C_ | T_ | X_);
+    BEGIN(fmi2GetDerivatives);
     REQUIRE(SA_MODEL_EXCHANGE);
     return (fmi2Status)sa_get_derivatives(in, fn, derivatives, nx);
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
 {
-    BEGIN("fmi2GetEventIndicators", N_ | E_ | C_ | T_ | X_);
+    BEGIN(fmi2GetEventIndicators);
     REQUIRE(SA_MODEL_EXCHANGE);
     (void)eventIndicators;
     if (ni != 0)
@@ -516,28 +472,32 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], s
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
 {
-    BEGIN("fmi2GetContinuousStates", N_ | E_ | C_ | T_ | X_);
+    BEGIN(fmi2GetContinuousStates);
     REQUIRE(SA_MODEL_EXCHANGE);
     return (fmi2Status)sa_get_states(in, fn, x, nx);
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
 {
-    BEGIN("fmi2GetNominalsOfContinuousStates", I_ | N_ | E_ | C_ | T_ | X_);
+    BEGIN(fmi2GetNominalsOfContinuousStates);
     REQUIRE(SA_MODEL_EXCHANGE);
     return (fmi2Status)sa_get_nominals(in, fn, x_nominal, nx);
 }
 
 /* ---- Co-Simulation ------------------------------------------------------ */
 
+/* The status queries (Co-Simulation, value non-NULL). */
+#define STATUS_BEGIN(fname)                        \
+    BEGIN(fname);                                  \
+    REQUIRE(SA_CO_SIMULATION);                     \
+    NONNULL(value, "value")
+
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[])
 {
-    BEGIN("fmi2SetRealInputDerivatives", I_ | N_ | S_);
+    BEGIN(fmi2SetRealInputDerivatives);
     REQUIRE(SA_CO_SIMULATION);
-    (void)vr;
-    (void)order;
-    (void)value;
+    (void)vr; (void)order; (void)value;
     if (nvr == 0)
         return fmi2OK;
     return (fmi2Status)sa_fail(in, "%s: not supported (canInterpolateInputs = false)", fn);
@@ -546,11 +506,9 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[])
 {
-    BEGIN("fmi2GetRealOutputDerivatives", S_ | T_ | X_);
+    BEGIN(fmi2GetRealOutputDerivatives);
     REQUIRE(SA_CO_SIMULATION);
-    (void)vr;
-    (void)order;
-    (void)value;
+    (void)vr; (void)order; (void)value;
     if (nvr == 0)
         return fmi2OK;
     return (fmi2Status)sa_fail(in, "%s: not supported (maxOutputDerivativeOrder = 0)", fn);
@@ -559,7 +517,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
-    BEGIN("fmi2DoStep", S_);
+    BEGIN(fmi2DoStep);
     REQUIRE(SA_CO_SIMULATION);
     (void)noSetFMUStatePriorToCurrentPoint;
     return (fmi2Status)sa_do_step(in, fn, currentCommunicationPoint, communicationStepSize);
@@ -567,26 +525,22 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 
 fmi2Status fmi2CancelStep(fmi2Component c)
 {
-    BEGIN("fmi2CancelStep", S_);
+    BEGIN(fmi2CancelStep);
     REQUIRE(SA_CO_SIMULATION);
     return (fmi2Status)sa_fail(in, "%s: not supported (doStep never returns fmi2Pending)", fn);
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    BEGIN("fmi2GetStatus", S_ | T_ | X_);
-    REQUIRE(SA_CO_SIMULATION);
+    STATUS_BEGIN(fmi2GetStatus);
     (void)s;
-    NONNULL(value, "value");
     *value = fmi2OK;
     return fmi2Discard; /* no asynchronous step is ever pending */
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    BEGIN("fmi2GetRealStatus", S_ | T_ | X_);
-    REQUIRE(SA_CO_SIMULATION);
-    NONNULL(value, "value");
+    STATUS_BEGIN(fmi2GetRealStatus);
     if (s != fmi2LastSuccessfulTime)
         return fmi2Discard;
     *value = in->s.time;
@@ -595,18 +549,14 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
-    BEGIN("fmi2GetIntegerStatus", S_ | T_ | X_);
-    REQUIRE(SA_CO_SIMULATION);
+    STATUS_BEGIN(fmi2GetIntegerStatus);
     (void)s;
-    NONNULL(value, "value");
     return fmi2Discard;
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
-    BEGIN("fmi2GetBooleanStatus", S_ | T_ | X_);
-    REQUIRE(SA_CO_SIMULATION);
-    NONNULL(value, "value");
+    STATUS_BEGIN(fmi2GetBooleanStatus);
     if (s != fmi2Terminated)
         return fmi2Discard;
     *value = fmi2False;
@@ -615,9 +565,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
-    BEGIN("fmi2GetStringStatus", S_ | T_ | X_);
-    REQUIRE(SA_CO_SIMULATION);
+    STATUS_BEGIN(fmi2GetStringStatus);
     (void)s;
-    NONNULL(value, "value");
     return fmi2Discard;
 }

@@ -1,6 +1,7 @@
 /*
  * fmi3Functions.c - FMI 3.0 interface of the SoftArm FMU (Model Exchange and
- * Co-Simulation).  A thin adapter over fmu_instance.c.  FMI 3.0 addresses an
+ * Co-Simulation).  A thin adapter over the generic glue (fmu_instance.h).
+ * FMI 3.0 addresses an
  * array variable by its base value reference and transfers all its elements
  * (row-major); the independent variable time has value reference 0.
  *
@@ -11,6 +12,7 @@
  * Not provided (return fmi3Error with a message): Scheduled Execution,
  * clocks, configuration mode, variable dependencies, output derivatives.
  */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -25,17 +27,6 @@ typedef struct {
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
 } fmi3_inst;
-
-#define I_ SA_INSTANTIATED
-#define N_ SA_INIT_MODE
-#define E_ SA_EVENT_MODE
-#define C_ SA_CONT_MODE
-#define S_ SA_STEP_MODE
-#define T_ SA_TERMINATED
-#define X_ SA_ERROR_MODE
-
-#define MASK_GET (N_ | E_ | C_ | S_ | T_ | X_)
-#define MASK_SET (I_ | N_ | E_ | C_ | S_)
 
 static void emit3(void *host, sa_status st, const char *category, const char *message)
 {
@@ -52,12 +43,14 @@ static sa_instance *get_inst(fmi3Instance instance)
     return &w->in;
 }
 
-#define BEGIN(fname, mask)                          \
-    static const char fn[] = fname;                 \
+/* Instance and call-sequence check at the top of every function (the
+ * modes it may be called in: MASK_<name>, fmu_modes.h). */
+#define BEGIN(fname)                                \
+    static const char fn[] = #fname;                \
     sa_instance *in = get_inst(instance);           \
     if (!in)                                        \
         return fmi3Error;                           \
-    if (!sa_allowed(in, (mask), fn))                \
+    if (!sa_allowed(in, MASK_##fname, fn))          \
         return fmi3Error
 
 #define REQUIRE(iface)                              \
@@ -83,7 +76,7 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[])
 {
-    BEGIN("fmi3SetDebugLogging", SA_ANY_MODE);
+    BEGIN(fmi3SetDebugLogging);
     return (fmi3Status)sa_set_debug_logging(in, fn, loggingOn, nCategories, categories);
 }
 
@@ -92,6 +85,7 @@ static fmi3Instance instantiate(const char *fn, fmi3String instanceName, sa_inte
                                 fmi3LogMessageCallback log, int event_mode_used)
 {
     fmi3_inst *w;
+    sa_config cfg;
     if (!instanceName || !*instanceName) {
         if (log)
             log(env, fmi3Error, SA_LOG_ERROR, "fmi3Instantiate: instanceName must be a non-empty string");
@@ -106,8 +100,10 @@ static fmi3Instance instantiate(const char *fn, fmi3String instanceName, sa_inte
     w->magic = FMI3_MAGIC;
     w->env = env;
     w->log = log;
-    sa_instance_init(&w->in, 3, type, instanceName, loggingOn, emit3, w);
-    w->in.s.event_mode_used = event_mode_used ? 1u : 0u;
+    cfg.fmi_version = 3;
+    cfg.type = type;
+    cfg.event_mode_used = event_mode_used ? 1 : 0;
+    sa_instance_init(&w->in, &cfg, instanceName, loggingOn, emit3, w);
     sa_log_event(&w->in, "%s: %s instance \"%s\"", fn,
                  type == SA_MODEL_EXCHANGE ? "Model Exchange" : "Co-Simulation", w->in.name);
     return w;
@@ -118,9 +114,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage)
 {
-    (void)instantiationToken;
-    (void)resourcePath;
-    (void)visible;
+    (void)instantiationToken; (void)resourcePath; (void)visible;
     return instantiate("fmi3InstantiateModelExchange", instanceName, SA_MODEL_EXCHANGE, loggingOn,
                        instanceEnvironment, logMessage, 0);
 }
@@ -155,14 +149,8 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
                                                fmi3LockPreemptionCallback lockPreemption,
                                                fmi3UnlockPreemptionCallback unlockPreemption)
 {
-    (void)instanceName;
-    (void)instantiationToken;
-    (void)resourcePath;
-    (void)visible;
-    (void)loggingOn;
-    (void)clockUpdate;
-    (void)lockPreemption;
-    (void)unlockPreemption;
+    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
+    (void)loggingOn; (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
     if (logMessage)
         logMessage(instanceEnvironment, fmi3Error, SA_LOG_ERROR,
                    "fmi3InstantiateScheduledExecution: Scheduled Execution is not provided by this FMU");
@@ -182,24 +170,21 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
-    BEGIN("fmi3EnterInitializationMode", I_);
-    (void)toleranceDefined;
-    (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
+    BEGIN(fmi3EnterInitializationMode);
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
     return (fmi3Status)sa_enter_init(in, fn, startTime);
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
-    BEGIN("fmi3ExitInitializationMode", N_);
+    BEGIN(fmi3ExitInitializationMode);
     return (fmi3Status)sa_exit_init(in, fn);
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
-    BEGIN("fmi3EnterEventMode", C_ | S_);
-    if (in->s.interface_type == SA_CO_SIMULATION && !in->s.event_mode_used)
+    BEGIN(fmi3EnterEventMode);
+    if (in->cfg.type == SA_CO_SIMULATION && !in->cfg.event_mode_used)
         return (fmi3Status)sa_fail(in, "%s: Illegal call sequence: Co-Simulation instance "
                                        "instantiated with eventModeUsed = false", fn);
     sa_enter_event_mode(in);
@@ -208,13 +193,13 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    BEGIN("fmi3Terminate", E_ | C_ | S_);
+    BEGIN(fmi3Terminate);
     return (fmi3Status)sa_terminate(in);
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance)
 {
-    BEGIN("fmi3Reset", SA_ANY_MODE);
+    BEGIN(fmi3Reset);
     sa_instance_reset(in);
     sa_log_event(in, "%s: back to Instantiated with start values", fn);
     return fmi3OK;
@@ -239,8 +224,15 @@ static size_t count_values(sa_instance *in, const char *fn, const fmi3ValueRefer
     return total;
 }
 
-static fmi3Status check_count(sa_instance *in, const char *fn, size_t expected, size_t nValues)
+/* The arguments of a get or set of nvr > 0 variables of type t: non-NULL
+ * arrays, value references of that type, and nValues matching them. */
+static fmi3Status check_values_args(sa_instance *in, const char *fn, const fmi3ValueReference vr[], size_t nvr,
+                                    const void *values, size_t nValues, int type, const char *tname)
 {
+    size_t expected;
+    NONNULL(vr, "valueReferences[]");
+    NONNULL(values, "values[]");
+    expected = count_values(in, fn, vr, nvr, type, tname);
     if (expected == (size_t)-1)
         return fmi3Error;
     if (expected != nValues)
@@ -253,13 +245,10 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues)
 {
     size_t i, k = 0;
-    BEGIN("fmi3GetFloat64", MASK_GET);
+    BEGIN(fmi3GetFloat64);
     if (nValueReferences == 0)
         return fmi3OK;
-    NONNULL(valueReferences, "valueReferences[]");
-    NONNULL(values, "values[]");
-    if (check_count(in, fn, count_values(in, fn, valueReferences, nValueReferences, SA_T_FLOAT64, "Float64"),
-                    nValues) != fmi3OK)
+    if (check_values_args(in, fn, valueReferences, nValueReferences, values, nValues, SA_T_FLOAT64, "Float64") != fmi3OK)
         return fmi3Error;
     for (i = 0; i < nValueReferences; ++i) {
         const sa_var *v = sa_var_at_base(valueReferences[i]);
@@ -275,13 +264,10 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues)
 {
     size_t i, k;
-    BEGIN("fmi3SetFloat64", MASK_SET);
+    BEGIN(fmi3SetFloat64);
     if (nValueReferences == 0)
         return fmi3OK;
-    NONNULL(valueReferences, "valueReferences[]");
-    NONNULL(values, "values[]");
-    if (check_count(in, fn, count_values(in, fn, valueReferences, nValueReferences, SA_T_FLOAT64, "Float64"),
-                    nValues) != fmi3OK)
+    if (check_values_args(in, fn, valueReferences, nValueReferences, values, nValues, SA_T_FLOAT64, "Float64") != fmi3OK)
         return fmi3Error;
     /* all or nothing: check every value before storing any */
     for (i = 0, k = 0; i < nValueReferences; ++i) {
@@ -303,13 +289,10 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
                           size_t nValueReferences, fmi3Boolean values[], size_t nValues)
 {
     size_t i, k = 0;
-    BEGIN("fmi3GetBoolean", MASK_GET);
+    BEGIN(fmi3GetBoolean);
     if (nValueReferences == 0)
         return fmi3OK;
-    NONNULL(valueReferences, "valueReferences[]");
-    NONNULL(values, "values[]");
-    if (check_count(in, fn, count_values(in, fn, valueReferences, nValueReferences, SA_T_BOOLEAN, "Boolean"),
-                    nValues) != fmi3OK)
+    if (check_values_args(in, fn, valueReferences, nValueReferences, values, nValues, SA_T_BOOLEAN, "Boolean") != fmi3OK)
         return fmi3Error;
     for (i = 0; i < nValueReferences; ++i) {
         const sa_var *v = sa_var_at_base(valueReferences[i]);
@@ -327,9 +310,8 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Boolean values[], size_t nValues)
 {
-    BEGIN("fmi3SetBoolean", MASK_SET);
-    (void)values;
-    (void)nValues;
+    BEGIN(fmi3SetBoolean);
+    (void)values; (void)nValues;
     if (nValueReferences == 0)
         return fmi3OK;
     NONNULL(valueReferences, "valueReferences[]");
@@ -341,7 +323,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
     fmi3Status fmi3Get##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
                              size_t nValueReferences, T values[], size_t nValues)             \
     {                                                                                          \
-        BEGIN("fmi3Get" #Name, MASK_GET);                                                      \
+        BEGIN(fmi3Get##Name);                                                      \
         (void)values;                                                                          \
         (void)nValues;                                                                         \
         if (nValueReferences == 0)                                                             \
@@ -354,7 +336,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
     fmi3Status fmi3Set##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
                              size_t nValueReferences, const T values[], size_t nValues)       \
     {                                                                                          \
-        BEGIN("fmi3Set" #Name, MASK_SET);                                                      \
+        BEGIN(fmi3Set##Name);                                                      \
         (void)values;                                                                          \
         (void)nValues;                                                                         \
         if (nValueReferences == 0)                                                             \
@@ -388,10 +370,8 @@ NO_VARIABLES_SET(String, fmi3String)
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, size_t valueSizes[], fmi3Binary values[], size_t nValues)
 {
-    BEGIN("fmi3GetBinary", MASK_GET);
-    (void)valueSizes;
-    (void)values;
-    (void)nValues;
+    BEGIN(fmi3GetBinary);
+    (void)valueSizes; (void)values; (void)nValues;
     if (nValueReferences == 0)
         return fmi3OK;
     NONNULL(valueReferences, "valueReferences[]");
@@ -403,10 +383,8 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
                          size_t nValueReferences, const size_t valueSizes[], const fmi3Binary values[],
                          size_t nValues)
 {
-    BEGIN("fmi3SetBinary", MASK_SET);
-    (void)valueSizes;
-    (void)values;
-    (void)nValues;
+    BEGIN(fmi3SetBinary);
+    (void)valueSizes; (void)values; (void)nValues;
     if (nValueReferences == 0)
         return fmi3OK;
     NONNULL(valueReferences, "valueReferences[]");
@@ -417,18 +395,14 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                         size_t nValueReferences, fmi3Clock values[])
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
+    (void)valueReferences; (void)nValueReferences; (void)values;
     NOT_PROVIDED("fmi3GetClock", "the model has no clocks");
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                         size_t nValueReferences, const fmi3Clock values[])
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
+    (void)valueReferences; (void)nValueReferences; (void)values;
     NOT_PROVIDED("fmi3SetClock", "the model has no clocks");
 }
 
@@ -437,8 +411,7 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueRef
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
                                                size_t *nDependencies)
 {
-    (void)valueReference;
-    (void)nDependencies;
+    (void)valueReference; (void)nDependencies;
     NOT_PROVIDED("fmi3GetNumberOfVariableDependencies", "providesPerElementDependencies = false");
 }
 
@@ -447,61 +420,50 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                                        size_t elementIndicesOfIndependents[],
                                        fmi3DependencyKind dependencyKinds[], size_t nDependencies)
 {
-    (void)dependent;
-    (void)elementIndicesOfDependent;
-    (void)independents;
-    (void)elementIndicesOfIndependents;
-    (void)dependencyKinds;
-    (void)nDependencies;
+    (void)dependent; (void)elementIndicesOfDependent; (void)independents;
+    (void)elementIndicesOfIndependents; (void)dependencyKinds; (void)nDependencies;
     NOT_PROVIDED("fmi3GetVariableDependencies", "providesPerElementDependencies = false");
 }
 
 /* ---- FMU state ------------------------------------------------------------ */
 
+static void *alloc3(void *ctx, size_t size)
+{
+    (void)ctx;
+    return calloc(1, size);
+}
+
+static void free3(void *ctx, void *p)
+{
+    (void)ctx;
+    free(p);
+}
+
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
-    sa_snapshot *s;
-    BEGIN("fmi3GetFMUState", SA_ANY_MODE);
+    BEGIN(fmi3GetFMUState);
     NONNULL(FMUState, "FMUState");
-    s = (sa_snapshot *)*FMUState;
-    if (s) {
-        if (s->magic != SA_STATE_MAGIC)
-            return (fmi3Status)sa_fail(in, "%s: *FMUState is not a state returned by this FMU", fn);
-    } else {
-        s = (sa_snapshot *)calloc(1, sizeof *s);
-        if (!s)
-            return (fmi3Status)sa_fail(in, "%s: out of memory", fn);
-    }
-    sa_snapshot_take(in, s);
-    *FMUState = s;
-    return fmi3OK;
+    return (fmi3Status)sa_state_get(in, fn, FMUState, alloc3, NULL);
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
 {
-    BEGIN("fmi3SetFMUState", SA_ANY_MODE);
+    BEGIN(fmi3SetFMUState);
     NONNULL(FMUState, "FMUState");
-    if (sa_snapshot_check(in, fn, (const sa_snapshot *)FMUState) != SA_OK)
-        return fmi3Error;
-    sa_snapshot_restore(in, (const sa_snapshot *)FMUState);
-    return fmi3OK;
+    return (fmi3Status)sa_state_set(in, fn, FMUState);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
-    BEGIN("fmi3FreeFMUState", SA_ANY_MODE);
+    BEGIN(fmi3FreeFMUState);
     NONNULL(FMUState, "FMUState");
-    if (*FMUState) {
-        ((sa_snapshot *)*FMUState)->magic = 0;
-        free(*FMUState);
-        *FMUState = NULL;
-    }
+    sa_state_free(FMUState, free3, NULL);
     return fmi3OK;
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size)
 {
-    BEGIN("fmi3SerializedFMUStateSize", SA_ANY_MODE);
+    BEGIN(fmi3SerializedFMUStateSize);
     NONNULL(FMUState, "FMUState");
     NONNULL(size, "size");
     *size = sa_serialized_size();
@@ -511,7 +473,7 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size)
 {
-    BEGIN("fmi3SerializeFMUState", SA_ANY_MODE);
+    BEGIN(fmi3SerializeFMUState);
     NONNULL(FMUState, "FMUState");
     return (fmi3Status)sa_serialize(in, fn, (const sa_snapshot *)FMUState, serializedState, size);
 }
@@ -519,23 +481,10 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, f
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState)
 {
-    sa_snapshot tmp, *s;
-    BEGIN("fmi3DeserializeFMUState", SA_ANY_MODE);
+    BEGIN(fmi3DeserializeFMUState);
     NONNULL(FMUState, "FMUState");
-    if (sa_deserialize(in, fn, serializedState, size, &tmp) != SA_OK)
-        return fmi3Error;
-    s = (sa_snapshot *)*FMUState;
-    if (s) {
-        if (s->magic != SA_STATE_MAGIC)
-            return (fmi3Status)sa_fail(in, "%s: *FMUState is not a state returned by this FMU", fn);
-    } else {
-        s = (sa_snapshot *)calloc(1, sizeof *s);
-        if (!s)
-            return (fmi3Status)sa_fail(in, "%s: out of memory", fn);
-    }
-    memcpy(s, &tmp, sizeof tmp);
-    *FMUState = s;
-    return fmi3OK;
+    return (fmi3Status)sa_state_deserialize(in, fn, (const unsigned char *)serializedState, size,
+                                            FMUState, alloc3, NULL);
 }
 
 /* ---- directional and adjoint derivatives ------------------------------- */
@@ -561,7 +510,7 @@ static fmi3Status check_derivative_refs(sa_instance *in, const char *fn, const f
     }
     for (i = 0; i < nKnowns; ++i) {
         const sa_var *v = sa_var_at_base(knowns[i]);
-        if (!v || (v->vr != SOFTARM_VR_q && v->vr != SOFTARM_VR_q_cmd))
+        if (!v || !sa_is_known(knowns[i]))
             return (fmi3Status)sa_fail(in, "%s: knowns[%u] = %u (%s) is not the state q or the input q_cmd",
                                        fn, (unsigned)i, knowns[i], v ? v->name : "no such variable");
         *nk += v->size;
@@ -574,9 +523,9 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueRe
                                         const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
                                         size_t nSensitivity)
 {
-    double dq[SA_NQ] = {0}, du[SA_NQ] = {0}, out[SOFTARM_N_FLOAT64];
+    double dseed[SOFTARM_N_FLOAT64] = {0}, out[SOFTARM_N_FLOAT64];
     size_t nu, nk, i, k;
-    BEGIN("fmi3GetDirectionalDerivative", MASK_GET);
+    BEGIN(fmi3GetDirectionalDerivative);
     if (check_derivative_refs(in, fn, unknowns, nUnknowns, knowns, nKnowns, &nu, &nk) != fmi3OK)
         return fmi3Error;
     if (nSeed != nk || nSensitivity != nu)
@@ -589,12 +538,13 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueRe
     if (nk > 0)
         NONNULL(seed, "seed[]");
     for (i = 0, k = 0; i < nKnowns; ++i) {
-        double *d = (knowns[i] == SOFTARM_VR_q) ? dq : du;
+        const sa_var *v = sa_var_at_base(knowns[i]);
         unsigned e;
-        for (e = 0; e < SA_NQ; ++e)
-            d[e] += seed[k++];
+        for (e = 0; e < v->size; ++e)
+            dseed[v->vr + e] += seed[k++];
     }
-    sa_dirder_all(in, dq, du, out);
+    if (sa_dirder_all(in, fn, dseed, out) != SA_OK)
+        return fmi3Error;
     for (i = 0, k = 0; i < nUnknowns; ++i) {
         const sa_var *v = sa_var_at_base(unknowns[i]);
         unsigned e;
@@ -611,7 +561,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
 {
     double out[SOFTARM_N_FLOAT64];
     size_t nu, nk, i, k;
-    BEGIN("fmi3GetAdjointDerivative", MASK_GET);
+    BEGIN(fmi3GetAdjointDerivative);
     if (check_derivative_refs(in, fn, unknowns, nUnknowns, knowns, nKnowns, &nu, &nk) != fmi3OK)
         return fmi3Error;
     if (nSeed != nu || nSensitivity != nk)
@@ -623,23 +573,28 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
     NONNULL(sensitivity, "sensitivity[]");
     if (nu > 0)
         NONNULL(seed, "seed[]");
+    for (i = 0; i < nu; ++i)
+        if (!isfinite(seed[i]))
+            return (fmi3Status)sa_fail(in, "%s: seed[%u] = %g, but it must be finite", fn, (unsigned)i, seed[i]);
     /* sensitivity = J^T seed, one directional derivative per known element */
     for (i = 0, k = 0; i < nKnowns; ++i) {
+        const sa_var *kv = sa_var_at_base(knowns[i]);
         unsigned e;
-        for (e = 0; e < SA_NQ; ++e, ++k) {
-            double dq[SA_NQ] = {0}, du[SA_NQ] = {0}, acc = 0.0;
+        for (e = 0; e < kv->size; ++e, ++k) {
+            double dseed[SOFTARM_N_FLOAT64] = {0}, acc = 0.0;
             size_t a, m = 0;
-            if (knowns[i] == SOFTARM_VR_q)
-                dq[e] = 1.0;
-            else
-                du[e] = 1.0;
-            sa_dirder_all(in, dq, du, out);
+            dseed[kv->vr + e] = 1.0;
+            if (sa_dirder_all(in, fn, dseed, out) != SA_OK)
+                return fmi3Error;
             for (a = 0; a < nUnknowns; ++a) {
                 const sa_var *v = sa_var_at_base(unknowns[a]);
                 unsigned b;
                 for (b = 0; b < v->size; ++b)
                     acc += seed[m++] * out[v->vr + b];
             }
+            if (!isfinite(acc))
+                return (fmi3Status)sa_fail(in, "%s: sensitivity[%u] = %g, but it must be finite (the seed is "
+                                               "too large for these derivatives)", fn, (unsigned)k, acc);
             sensitivity[k] = acc;
         }
     }
@@ -662,10 +617,7 @@ fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReferenc
                                   size_t nValueReferences, fmi3Float64 intervals[],
                                   fmi3IntervalQualifier qualifiers[])
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)intervals;
-    (void)qualifiers;
+    (void)valueReferences; (void)nValueReferences; (void)intervals; (void)qualifiers;
     NOT_PROVIDED("fmi3GetIntervalDecimal", "the model has no clocks");
 }
 
@@ -673,10 +625,7 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReferen
                                    size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
                                    fmi3IntervalQualifier qualifiers[])
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)counters;
-    (void)resolutions;
+    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
     (void)qualifiers;
     NOT_PROVIDED("fmi3GetIntervalFraction", "the model has no clocks");
 }
@@ -684,28 +633,21 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReferen
 fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                size_t nValueReferences, fmi3Float64 shifts[])
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)shifts;
+    (void)valueReferences; (void)nValueReferences; (void)shifts;
     NOT_PROVIDED("fmi3GetShiftDecimal", "the model has no clocks");
 }
 
 fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                 size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[])
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)counters;
-    (void)resolutions;
+    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
     NOT_PROVIDED("fmi3GetShiftFraction", "the model has no clocks");
 }
 
 fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                   size_t nValueReferences, const fmi3Float64 intervals[])
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)intervals;
+    (void)valueReferences; (void)nValueReferences; (void)intervals;
     NOT_PROVIDED("fmi3SetIntervalDecimal", "the model has no clocks");
 }
 
@@ -713,19 +655,14 @@ fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReferen
                                    size_t nValueReferences, const fmi3UInt64 counters[],
                                    const fmi3UInt64 resolutions[])
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)counters;
-    (void)resolutions;
+    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
     NOT_PROVIDED("fmi3SetIntervalFraction", "the model has no clocks");
 }
 
 fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                size_t nValueReferences, const fmi3Float64 shifts[])
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)shifts;
+    (void)valueReferences; (void)nValueReferences; (void)shifts;
     NOT_PROVIDED("fmi3SetShiftDecimal", "the model has no clocks");
 }
 
@@ -733,16 +670,13 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
                                 size_t nValueReferences, const fmi3UInt64 counters[],
                                 const fmi3UInt64 resolutions[])
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)counters;
-    (void)resolutions;
+    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
     NOT_PROVIDED("fmi3SetShiftFraction", "the model has no clocks");
 }
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
 {
-    BEGIN("fmi3EvaluateDiscreteStates", E_ | C_ | S_);
+    BEGIN(fmi3EvaluateDiscreteStates);
     return fmi3OK; /* no discrete states, no clocks */
 }
 
@@ -754,8 +688,9 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 {
     int defined;
     double next;
-    BEGIN("fmi3UpdateDiscreteStates", E_);
-    sa_new_discrete_states(in, &defined, &next);
+    BEGIN(fmi3UpdateDiscreteStates);
+    if (sa_new_discrete_states(in, fn, &defined, &next) != SA_OK)
+        return fmi3Error;
     if (discreteStatesNeedUpdate)
         *discreteStatesNeedUpdate = fmi3False;
     if (terminateSimulation)
@@ -775,16 +710,15 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
 {
-    BEGIN("fmi3EnterContinuousTimeMode", E_);
+    BEGIN(fmi3EnterContinuousTimeMode);
     REQUIRE(SA_MODEL_EXCHANGE);
-    sa_enter_continuous_mode(in);
-    return fmi3OK;
+    return (fmi3Status)sa_enter_continuous_mode(in, fn);
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)
 {
-    BEGIN("fmi3CompletedIntegratorStep", C_);
+    BEGIN(fmi3CompletedIntegratorStep);
     REQUIRE(SA_MODEL_EXCHANGE);
     (void)noSetFMUStatePriorToCurrentPoint;
     NONNULL(enterEventMode, "enterEventMode");
@@ -796,7 +730,7 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetF
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
 {
-    BEGIN("fmi3SetTime", E_ | C_);
+    BEGIN(fmi3SetTime);
     REQUIRE(SA_MODEL_EXCHANGE);
     return (fmi3Status)sa_set_time(in, fn, time);
 }
@@ -804,7 +738,7 @@ fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
 {
-    BEGIN("fmi3SetContinuousStates", E_ | C_);
+    BEGIN(fmi3SetContinuousStates);
     REQUIRE(SA_MODEL_EXCHANGE);
     return (fmi3Status)sa_set_states(in, fn, continuousStates, nContinuousStates);
 }
@@ -812,14 +746,14 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 cont
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates)
 {
-    BEGIN("fmi3GetContinuousStateDerivatives", N_ | E_ | C_ | T_ | X_);
+    BEGIN(fmi3GetContinuousStateDerivatives);
     REQUIRE(SA_MODEL_EXCHANGE);
     return (fmi3Status)sa_get_derivatives(in, fn, derivatives, nContinuousStates);
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators)
 {
-    BEGIN("fmi3GetEventIndicators", N_ | E_ | C_ | T_ | X_);
+    BEGIN(fmi3GetEventIndicators);
     REQUIRE(SA_MODEL_EXCHANGE);
     (void)eventIndicators;
     if (nEventIndicators != 0)
@@ -831,7 +765,7 @@ fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndica
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
 {
-    BEGIN("fmi3GetContinuousStates", N_ | E_ | C_ | T_ | X_);
+    BEGIN(fmi3GetContinuousStates);
     REQUIRE(SA_MODEL_EXCHANGE);
     return (fmi3Status)sa_get_states(in, fn, continuousStates, nContinuousStates);
 }
@@ -839,14 +773,14 @@ fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuous
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates)
 {
-    BEGIN("fmi3GetNominalsOfContinuousStates", I_ | N_ | E_ | C_ | T_ | X_);
+    BEGIN(fmi3GetNominalsOfContinuousStates);
     REQUIRE(SA_MODEL_EXCHANGE);
     return (fmi3Status)sa_get_nominals(in, fn, nominals, nContinuousStates);
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
 {
-    BEGIN("fmi3GetNumberOfEventIndicators", SA_ANY_MODE);
+    BEGIN(fmi3GetNumberOfEventIndicators);
     NONNULL(nEventIndicators, "nEventIndicators");
     *nEventIndicators = 0;
     return fmi3OK;
@@ -854,9 +788,9 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
 {
-    BEGIN("fmi3GetNumberOfContinuousStates", SA_ANY_MODE);
+    BEGIN(fmi3GetNumberOfContinuousStates);
     NONNULL(nContinuousStates, "nContinuousStates");
-    *nContinuousStates = (in->s.interface_type == SA_MODEL_EXCHANGE) ? SA_NQ : 0;
+    *nContinuousStates = (in->cfg.type == SA_MODEL_EXCHANGE) ? SA_NQ : 0;
     return fmi3OK;
 }
 
@@ -864,7 +798,7 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
-    BEGIN("fmi3EnterStepMode", E_);
+    BEGIN(fmi3EnterStepMode);
     REQUIRE(SA_CO_SIMULATION);
     in->s.mode = SA_STEP_MODE;
     return fmi3OK;
@@ -874,11 +808,7 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
                                     size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[],
                                     size_t nValues)
 {
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)orders;
-    (void)values;
-    (void)nValues;
+    (void)valueReferences; (void)nValueReferences; (void)orders; (void)values; (void)nValues;
     NOT_PROVIDED("fmi3GetOutputDerivatives", "maxOutputDerivativeOrder = 0");
 }
 
@@ -888,7 +818,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
 {
     fmi3Status st;
-    BEGIN("fmi3DoStep", S_);
+    BEGIN(fmi3DoStep);
     REQUIRE(SA_CO_SIMULATION);
     (void)noSetFMUStatePriorToCurrentPoint;
     st = (fmi3Status)sa_do_step(in, fn, currentCommunicationPoint, communicationStepSize);
@@ -906,7 +836,6 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime)
 {
-    (void)clockReference;
-    (void)activationTime;
+    (void)clockReference; (void)activationTime;
     NOT_PROVIDED("fmi3ActivateModelPartition", "Scheduled Execution");
 }

@@ -1,12 +1,17 @@
 /*
- * fmu_instance.h - the FMI-version-neutral part of the SoftArm FMU glue:
- * variable table (from the SOFTARM_VARIABLES X-macro in vr.h), flat value
- * storage indexed by value reference, the call-sequence state machine,
- * logging, co-simulation stepping, model-exchange evaluation, directional
- * derivatives and the pointer-free FMU state.
+ * fmu_instance.h - the FMI-version-neutral glue of the SoftArm FMU, generic
+ * over the model's variables (model_vars.h) and physics (model.h):
  *
- * fmi2Functions.c and fmi3Functions.c adapt this to the two APIs; neither
- * this file nor model.c includes an FMI header.  No global mutable state.
+ *   fmu_instance.c  flat value storage indexed by value reference, the
+ *                   call-sequence state machine, logging, life cycle, get
+ *                   and set, the co-simulation step;
+ *   fmu_me.c        Model Exchange: continuous states, their derivatives,
+ *                   events; directional derivatives;
+ *   fmu_state.c     the pointer-free FMU state: get/set, checks,
+ *                   serialisation.
+ *
+ * fmi2Functions.c and fmi3Functions.c adapt this to the two APIs; none of
+ * these units includes an FMI header.  No global mutable state.
  */
 #ifndef SOFTARM_FMU_INSTANCE_H
 #define SOFTARM_FMU_INSTANCE_H
@@ -14,7 +19,9 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "fmu_modes.h"
 #include "model.h"
+#include "model_vars.h"
 #include "vr.h"
 
 /* Same numbering as fmi2Status and fmi3Status. */
@@ -23,59 +30,33 @@ typedef enum { SA_OK = 0, SA_WARNING = 1, SA_DISCARD = 2, SA_ERROR = 3, SA_FATAL
 /* Same numbering as fmi2Type. */
 typedef enum { SA_MODEL_EXCHANGE = 0, SA_CO_SIMULATION = 1 } sa_interface;
 
-/* Modes of the call-sequence state machine (bit flags, for masks). */
-enum {
-    SA_INSTANTIATED = 1u << 0,
-    SA_INIT_MODE = 1u << 1,
-    SA_EVENT_MODE = 1u << 2,
-    SA_CONT_MODE = 1u << 3,
-    SA_STEP_MODE = 1u << 4,
-    SA_TERMINATED = 1u << 5,
-    SA_ERROR_MODE = 1u << 6
-};
-#define SA_ANY_MODE 0x7Fu
-
 /* Log categories (declare these in the model description). */
 #define SA_LOG_EVENTS "logEvents"
 #define SA_LOG_WARNING "logStatusWarning"
 #define SA_LOG_ERROR "logStatusError"
-
-/* ---- variable table ---------------------------------------------------- */
-
-enum { SA_T_FLOAT64, SA_T_BOOLEAN };
-enum { SA_C_PARAMETER, SA_C_INPUT, SA_C_OUTPUT, SA_C_LOCAL, SA_C_INDEPENDENT };
-enum { SA_V_FIXED, SA_V_TUNABLE, SA_V_CONTINUOUS, SA_V_DISCRETE };
-
-typedef struct {
-    const char *name;   /* FMI 3.0 name / FMI 2.0 prefix */
-    unsigned vr;        /* base value reference */
-    unsigned size;      /* number of elements */
-    int type, causality, variability;
-} sa_var;
-
-/* The variable whose elements include value reference vr (time at VR 0
- * included); *elem = vr - base.  NULL if none. */
-const sa_var *sa_var_containing(unsigned vr, unsigned *elem);
-/* The variable whose base value reference is vr (FMI 3.0 addressing). */
-const sa_var *sa_var_at_base(unsigned vr);
-/* "q_cmd[2]", "J[2,5]", "r" (1-based, FMI 2.0 structured names). */
-void sa_var_element_name(const sa_var *v, unsigned elem, char *buf, size_t n);
 
 /* ---- instance ---------------------------------------------------------- */
 
 #define SA_STATE_MAGIC 0x4D464153u /* "SAFM" little-endian */
 #define SA_STATE_VERSION 1u
 
-/* Everything fmiGetFMUState saves: plain data, no pointers. */
+/* Bits of sa_snapshot.valid: which cached values are up to date. */
+#define SA_VALID_KIN 1u /* the configuration outputs (depend on q, parameters) */
+#define SA_VALID_DER 2u /* der(q) and saturated (depend on q_cmd too) */
+
+/* Everything fmiGetFMUState saves: plain data, no pointers.  The instance's
+ * configuration (FMI version, interface type, eventModeUsed) is recorded so
+ * that a state can be checked against the receiving instance, but it is
+ * never restored: it belongs to the instance, not to its state. */
 typedef struct {
     uint32_t magic;           /* SA_STATE_MAGIC */
     uint32_t version;         /* SA_STATE_VERSION */
     uint32_t size;            /* sizeof(sa_snapshot) */
-    uint32_t fmi_version;     /* 2 or 3 */
-    uint32_t interface_type;  /* sa_interface */
+    uint32_t fmi_version;     /* 2 or 3 (configuration, checked) */
+    uint32_t interface_type;  /* sa_interface (configuration, checked) */
     uint32_t mode;            /* one SA_*_MODE flag */
-    uint32_t event_mode_used; /* FMI 3 CS: importer uses event mode */
-    uint32_t valid;           /* bit 0: kinematic outputs, bit 1: der(q) */
+    uint32_t event_mode_used; /* FMI 3 CS: importer uses event mode (configuration, checked) */
+    uint32_t valid;           /* SA_VALID_* */
     uint32_t stepped;         /* CS: a doStep has been taken since init */
     uint32_t reserved;
     double time;
@@ -86,21 +67,31 @@ typedef struct {
 typedef void (*sa_emit_fn)(void *host, sa_status status, const char *category,
                            const char *message);
 
+/* Fixed at instantiation, kept by Reset and SetFMUState. */
+typedef struct {
+    int fmi_version;          /* 2 or 3 */
+    sa_interface type;
+    int event_mode_used;      /* FMI 3.0 Co-Simulation */
+} sa_config;
+
 typedef struct {
     sa_snapshot s;
-    int fmi_version;
+    sa_config cfg;
+    sa_point pt;      /* the model at the current point (cache, see s.valid) */
     sa_emit_fn emit;  /* NULL: no logging */
     void *host;       /* passed to emit */
     int log_events, log_warnings, log_errors;
     char name[128];   /* instance name (truncated) */
 } sa_instance;
 
-void sa_instance_init(sa_instance *in, int fmi_version, sa_interface type, const char *name,
-                      int logging_on, sa_emit_fn emit, void *host);
-/* Start values, mode Instantiated, time 0 (logging settings kept). */
+void sa_instance_init(sa_instance *in, const sa_config *cfg, const char *name, int logging_on,
+                      sa_emit_fn emit, void *host);
+/* Start values, mode Instantiated, time 0 (configuration and logging
+ * settings kept). */
 void sa_instance_reset(sa_instance *in);
 
 const char *sa_mode_name(unsigned mode);
+const char *sa_interface_name(uint32_t type);
 
 /* Logging. sa_fail logs an error, moves to the Error mode and returns
  * SA_ERROR. */
@@ -109,6 +100,10 @@ void sa_log_warning(sa_instance *in, const char *fmt, ...);
 sa_status sa_fail(sa_instance *in, const char *fmt, ...);
 sa_status sa_set_debug_logging(sa_instance *in, const char *fn, int on, size_t n,
                                const char *const categories[]);
+
+/* SA_OK if v is finite; otherwise the logged error "fn: what = v must be
+ * finite". */
+sa_status sa_require_finite(sa_instance *in, const char *fn, const char *what, double v);
 
 /* 1 if the current mode is in mask; otherwise logs "fn: Illegal call
  * sequence ...", moves to Error and returns 0. */
@@ -135,13 +130,26 @@ sa_status sa_check_set_float64_array(sa_instance *in, const char *fn, const sa_v
 void sa_store_float64(sa_instance *in, unsigned vr, double v);
 sa_status sa_get_boolean(sa_instance *in, const char *fn, unsigned vr, int *v);
 sa_status sa_check_set_boolean(sa_instance *in, const char *fn, unsigned vr);
-/* Recompute cached outputs if inputs, states or parameters changed. */
-void sa_update(sa_instance *in);
+/* Recompute the cached calculated values if inputs, states or parameters
+ * changed.  SA_OK, or, if a calculated value is not finite, the logged
+ * error naming it (the cache then stays invalid, so that every later read
+ * is refused the same way): no output is ever returned non-finite. */
+sa_status sa_update(sa_instance *in, const char *fn);
 
 /* Co-simulation. */
 sa_status sa_do_step(sa_instance *in, const char *fn, double t, double h);
 
-/* Model exchange. */
+/* ---- for the glue units ------------------------------------------------- */
+
+/* ME switching horizon at time t: a rate limit that ends within this time
+ * [s] counts as ended (see sa_actuator_pattern). */
+double sa_switch_horizon(double t);
+void sa_store_saturated(sa_snapshot *s, const int sat[SA_NQ]);
+/* The model's parameters, states and inputs from the storage of s. */
+void sa_load(const sa_snapshot *s, sa_params *p, const double **q, const double **u);
+
+/* ---- Model Exchange (fmu_me.c) ----------------------------------------- */
+
 sa_status sa_set_time(sa_instance *in, const char *fn, double t);
 sa_status sa_set_states(sa_instance *in, const char *fn, const double x[], size_t nx);
 sa_status sa_get_states(sa_instance *in, const char *fn, double x[], size_t nx);
@@ -153,28 +161,49 @@ sa_status sa_get_nominals(sa_instance *in, const char *fn, double x[], size_t nx
  * Continuous-Time Mode, or Step Mode of an FMI 3.0 CS instance with event
  * mode); sa_new_discrete_states: the event iteration (one pass suffices), in
  * ME with the next time event (the end of the first rate-limited ramp at
- * constant inputs); sa_enter_continuous_mode: final discrete values, mode
- * Continuous-Time; sa_completed_integrator_step: 1 (step event) if the
- * pattern at the current point differs from the stored one. */
+ * constant inputs; an Error if that time is not finite);
+ * sa_enter_continuous_mode: final discrete values, mode Continuous-Time;
+ * sa_completed_integrator_step: 1 (step event) if the pattern at the current
+ * point differs from the stored one. */
 void sa_enter_event_mode(sa_instance *in);
-void sa_new_discrete_states(sa_instance *in, int *next_time_defined, double *next_time);
-void sa_enter_continuous_mode(sa_instance *in);
+sa_status sa_new_discrete_states(sa_instance *in, const char *fn, int *next_time_defined,
+                                 double *next_time);
+sa_status sa_enter_continuous_mode(sa_instance *in, const char *fn);
 int sa_completed_integrator_step(sa_instance *in);
 
-/* Directional derivatives.  Knowns: elements of q (states) and q_cmd
- * (inputs); unknowns: elements of q, der(q), kappa, phi, length, x_tip,
- * t_tip, J, body.  sa_dirder_all fills out[vr] for every Float64 VR (0 for
- * non-unknowns) along the seed (dq, du). */
+/* Directional derivatives.  Knowns: the elements of the states and the
+ * Float64 inputs; unknowns: the elements of the calculated Float64
+ * variables (outputs, der(q)).  sa_dirder_all fills out[vr] for every
+ * Float64 VR (0 for non-unknowns) along seed[vr] (index = value reference;
+ * 0 at all but the knowns); an Error naming the element if a seed or a
+ * derivative is not finite. */
 int sa_is_known(unsigned vr);
 int sa_is_unknown(unsigned vr);
-void sa_dirder_all(sa_instance *in, const double dq[SA_NQ], const double du[SA_NQ],
-                   double out[SOFTARM_N_FLOAT64]);
+sa_status sa_dirder_all(sa_instance *in, const char *fn, const double seed[SOFTARM_N_FLOAT64],
+                        double out[SOFTARM_N_FLOAT64]);
 
-/* FMU state. */
+/* ---- FMU state (fmu_state.c) ------------------------------------------- */
+
+typedef void *(*sa_alloc_fn)(void *ctx, size_t size); /* zeroed memory or NULL */
+typedef void (*sa_free_fn)(void *ctx, void *p);
+
+/* The FMI functions on FMU states (an FMU state is a sa_snapshot):
+ * sa_state_get saves the instance into *state (an existing state of this
+ * FMU, overwritten, or NULL: a new one from alloc); sa_state_set checks and
+ * restores; sa_state_free releases *state (if not NULL) and sets it to
+ * NULL; sa_state_deserialize checks bytes and stores them as *state (as
+ * sa_state_get). */
+sa_status sa_state_get(sa_instance *in, const char *fn, void **state, sa_alloc_fn alloc, void *ctx);
+sa_status sa_state_set(sa_instance *in, const char *fn, const void *state);
+void sa_state_free(void **state, sa_free_fn release, void *ctx);
+sa_status sa_state_deserialize(sa_instance *in, const char *fn, const unsigned char *bytes, size_t size,
+                               void **state, sa_alloc_fn alloc, void *ctx);
+
 void sa_snapshot_take(const sa_instance *in, sa_snapshot *dst);
-/* Checks a snapshot (header, interface, modes, parameter values) before it
- * is used; SA_OK or the logged error. */
+/* Checks a snapshot (header, the receiver's configuration, modes,
+ * parameter values) before it is used; SA_OK or the logged error. */
 sa_status sa_snapshot_check(sa_instance *in, const char *fn, const sa_snapshot *s);
+/* Restores the state part (the configuration stays the receiver's). */
 void sa_snapshot_restore(sa_instance *in, const sa_snapshot *s);
 /* Serialised form: the snapshot bytes (its header: magic, version, size). */
 size_t sa_serialized_size(void);

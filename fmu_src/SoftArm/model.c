@@ -4,6 +4,7 @@
  * parameter validation.  See model.h for the equations.  No FMI here.
  */
 #include "model.h"
+#include "format.h"
 #include "hyperdual.h"
 
 #include <math.h>
@@ -362,6 +363,24 @@ void sa_actuator_derivative_dir(const sa_params *p, const double q[SA_NQ],
     }
 }
 
+void sa_point_dir(const sa_params *p, const double q[SA_NQ], const double u[SA_NQ],
+                  const double dq[SA_NQ], const double du[SA_NQ], sa_point *d)
+{
+    memcpy(d->q, dq, sizeof d->q);
+    sa_actuator_derivative_dir(p, q, u, dq, du, d->der);
+    sa_kinematics_dir(p, q, dq, &d->kin);
+}
+
+void sa_state_nominals(const sa_params *p, double x[SA_NQ])
+{
+    int j;
+    for (j = 0; j < SA_NQ; ++j) {
+        const double a = fabs(p->q_min[j]), b = fabs(p->q_max[j]);
+        const double m = a > b ? a : b;
+        x[j] = (isfinite(m) && m > 0.0) ? m : 1.0;
+    }
+}
+
 /* Closed-form solution over h of one actuator. */
 static double actuator_advance(double q0, double uc, double tau, double R, double h,
                                int *limited)
@@ -417,23 +436,6 @@ static const struct {
     {"q", RULE_FINITE},
 };
 
-void sa_format_double(double v, char *buf, size_t n)
-{
-    if (n == 0)
-        return;
-    snprintf(buf, n, "%.15g", v);
-    if (isfinite(v) && strtod(buf, NULL) != v)
-        snprintf(buf, n, "%.17g", v);
-}
-
-static void element_name(const char *name, size_t index1, char *buf, size_t n)
-{
-    if (index1 == 0)
-        snprintf(buf, n, "%s", name);
-    else
-        snprintf(buf, n, "%s[%u]", name, (unsigned)index1);
-}
-
 int sa_check_value(const char *name, size_t index1, double v, char *msg, size_t n)
 {
     size_t i;
@@ -468,17 +470,16 @@ int sa_check_value(const char *name, size_t index1, double v, char *msg, size_t 
     if (!what)
         return 0;
     if (msg && n > 0) {
-        element_name(name, index1, el, sizeof el);
+        sa_element_name(name, 0, index1, el, sizeof el);
         sa_format_double(v, val, sizeof val);
         snprintf(msg, n, "%s = %s %s", el, val, what);
     }
     return 1;
 }
 
-int sa_check_params(const sa_params *p, char *msg, size_t n)
+int sa_check_param_values(const sa_params *p, char *msg, size_t n)
 {
     size_t j;
-    char a[40], b[40];
     if (sa_check_value("r", 0, p->r, msg, n) || sa_check_value("E", 0, p->E, msg, n)
         || sa_check_value("p0", 0, p->p0, msg, n) || sa_check_value("l0", 0, p->l0, msg, n))
         return 1;
@@ -489,6 +490,15 @@ int sa_check_params(const sa_params *p, char *msg, size_t n)
             || sa_check_value("q_max", j + 1, p->q_max[j], msg, n))
             return 1;
     }
+    return 0;
+}
+
+int sa_check_params(const sa_params *p, char *msg, size_t n)
+{
+    size_t j;
+    char a[40], b[40];
+    if (sa_check_param_values(p, msg, n))
+        return 1;
     for (j = 0; j < SA_NQ; ++j) {
         if (p->q_min[j] > p->q_max[j]) {
             if (msg && n > 0) {

@@ -68,6 +68,14 @@ typedef struct {
     double body[SA_NBODY][3];     /* backbone points, base (s=0) to tip (s=l) */
 } sa_kin;
 
+/* The model at one point, or its directional derivative along a seed: what
+ * the calculated variables are read from (model_vars.h). */
+typedef struct {
+    double q[SA_NQ];              /* actuator states */
+    double der[SA_NQ];            /* dq/dt */
+    sa_kin kin;                   /* configuration outputs */
+} sa_point;
+
 /* The even shape functions of s = theta^2 and their first two derivatives
  * with respect to s: g1 = (1 - cos theta)/theta^2, g2 = sin theta/theta,
  * gc = cos theta.  out[0] = value, out[1] = d/ds, out[2] = d^2/ds^2.
@@ -114,6 +122,16 @@ void sa_actuator_derivative_dir(const sa_params *p, const double q[SA_NQ],
                                 const double u[SA_NQ], const double dq[SA_NQ],
                                 const double du[SA_NQ], double dder[SA_NQ]);
 
+/* Directional derivative of every field of sa_point at (q, u) along
+ * (dq, du): q along dq, der by sa_actuator_derivative_dir, kin by
+ * sa_kinematics_dir. */
+void sa_point_dir(const sa_params *p, const double q[SA_NQ], const double u[SA_NQ],
+                  const double dq[SA_NQ], const double du[SA_NQ], sa_point *d);
+
+/* Nominal values of the states: max(|q_min|, |q_max|), 1 where that is 0
+ * or not finite. */
+void sa_state_nominals(const sa_params *p, double x[SA_NQ]);
+
 /* Exact (closed-form) integration of the actuator dynamics over h >= 0 with u
  * held constant: a linear rate-limited phase until |u_c - q| = R tau, then the
  * exponential lag; tau = 0: q1 = u_c.  q1 may alias q0.  saturated[j] = 1 if u_j was clamped or
@@ -130,16 +148,15 @@ void sa_actuator_step(const sa_params *p, const double q0[SA_NQ],
  *   ("r", "E", "l0": finite and > 0; "p0", "q_min", "q_max", "q_cmd", "q":
  *   finite; "tau", "rate_max": finite and >= 0; other names: no rule).
  *   index1 = 0 for a scalar, k (1-based) for element k of an array.
- * sa_check_params: every parameter element, and q_min <= q_max elementwise.
+ * sa_check_param_values: the rule of every parameter element.
+ * sa_check_params: sa_check_param_values, and q_min <= q_max elementwise.
  * sa_check_start: q finite and inside [q_min, q_max].
  * sa_check_model_exchange: tau > 0 for all actuators (an ideal actuator has
  *   no continuous state, so Model Exchange cannot represent it). */
 int sa_check_value(const char *name, size_t index1, double v, char *msg, size_t n);
+int sa_check_param_values(const sa_params *p, char *msg, size_t n);
 int sa_check_params(const sa_params *p, char *msg, size_t n);
 int sa_check_start(const sa_params *p, const double q[SA_NQ], char *msg, size_t n);
 int sa_check_model_exchange(const sa_params *p, char *msg, size_t n);
-
-/* Shortest "%.15g"/"%.17g" rendering of v that reads back exactly. */
-void sa_format_double(double v, char *buf, size_t n);
 
 #endif /* SOFTARM_MODEL_H */
