@@ -77,8 +77,13 @@ class FMUInstance:
 
     # ------------------------------------------------------------------ per version
 
-    def _load(self, instance_name: str) -> Any:  # pragma: no cover - abstract
+    def _slave_class(self) -> Any:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def _load(self, instance_name: str) -> Any:
+        md = self.fmu.model_description
+        return self._slave_class()(guid=md.guid, unzipDirectory=str(self.fmu.unzipdir),
+                                   modelIdentifier=self.fmu.model_identifier, instanceName=instance_name)
 
     def _instantiate(self, name: bytes, token: bytes, logging_on: bool) -> Any:  # pragma: no cover
         raise NotImplementedError
@@ -206,12 +211,10 @@ class FMU2Instance(FMUInstance):
     get_name = "fmi2GetReal"
     set_name = "fmi2SetReal"
 
-    def _load(self, instance_name: str) -> Any:
+    def _slave_class(self) -> Any:
         from fmpy.fmi2 import FMU2Slave
 
-        md = self.fmu.model_description
-        return FMU2Slave(guid=md.guid, unzipDirectory=str(self.fmu.unzipdir),
-                         modelIdentifier=self.fmu.model_identifier, instanceName=instance_name)
+        return FMU2Slave
 
     def _instantiate(self, name: bytes, token: bytes, logging_on: bool) -> Any:
         self._callbacks = fmu_log.fmi2_callbacks(self._env)
@@ -220,9 +223,7 @@ class FMU2Instance(FMUInstance):
                                           1 if logging_on else 0)
 
     def _bind(self) -> None:
-        self._get = self._f["fmi2GetReal"]
-        self._set = self._f["fmi2SetReal"]
-        self._step = self._f["fmi2DoStep"]
+        self._get, self._set, self._step = (self._f[n] for n in (self.get_name, self.set_name, "fmi2DoStep"))
 
     def _transfer_call(self, fn: Any, vrs: Any, nvr: int, buf: Any, nval: int) -> int:
         return fn(self.component, vrs, nvr, buf)
@@ -250,12 +251,10 @@ class FMU3Instance(FMUInstance):
     get_name = "fmi3GetFloat64"
     set_name = "fmi3SetFloat64"
 
-    def _load(self, instance_name: str) -> Any:
+    def _slave_class(self) -> Any:
         from fmpy.fmi3 import FMU3Slave
 
-        md = self.fmu.model_description
-        return FMU3Slave(guid=md.guid, unzipDirectory=str(self.fmu.unzipdir),
-                         modelIdentifier=self.fmu.model_identifier, instanceName=instance_name)
+        return FMU3Slave
 
     def _instantiate(self, name: bytes, token: bytes, logging_on: bool) -> Any:
         from fmpy.fmi3 import fmi3IntermediateUpdateCallback, fmi3ValueReference
@@ -270,9 +269,7 @@ class FMU3Instance(FMUInstance):
     def _bind(self) -> None:
         from fmpy.fmi3 import fmi3Boolean, fmi3Float64
 
-        self._get = self._f["fmi3GetFloat64"]
-        self._set = self._f["fmi3SetFloat64"]
-        self._step = self._f["fmi3DoStep"]
+        self._get, self._set, self._step = (self._f[n] for n in (self.get_name, self.set_name, "fmi3DoStep"))
         self._ev = fmi3Boolean()
         self._term = fmi3Boolean()
         self._early = fmi3Boolean()

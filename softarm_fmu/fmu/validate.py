@@ -32,7 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Sequence
 
-from ..errors import SoftArmError
+from ..errors import FMUError, SoftArmError
+from ..fmi.names import fmi_major_version
 from ..variables import by_name
 
 #: libcosim run: number of steps and step size [s] (libcosim counts time in ns).
@@ -79,8 +80,8 @@ class Verdict:
         return f"{self.fmu.name}: {self.tool}: {self.status}: {detail}"
 
 
-def fmi_version_of(fmu: Path) -> str:
-    """``fmiVersion`` of an FMU file (``"2.0"``, ``"3.0"``), read from its modelDescription.xml.
+def fmi_version_of(fmu: Path) -> int:
+    """FMI major version (2 or 3) of an FMU file, read from its modelDescription.xml (no extraction).
 
     Raises
     ------
@@ -97,7 +98,10 @@ def fmi_version_of(fmu: Path) -> str:
     version = root.get("fmiVersion")
     if not version:
         raise SoftArmError(f"{fmu}: modelDescription.xml has no fmiVersion attribute")
-    return version
+    try:
+        return fmi_major_version(version, str(fmu))
+    except FMUError as exc:
+        raise SoftArmError(str(exc)) from None
 
 
 # --------------------------------------------------------------------------- fmpy
@@ -143,8 +147,8 @@ def check_fmutool(fmu: Path) -> Verdict:
 
 
 # --------------------------------------------------------------------------- libcosimpy
-def _x_tip_names(fmi_version: str) -> list[str]:
-    return by_name("x_tip").element_names() if fmi_version.startswith("2") else ["x_tip"]
+def _x_tip_names(fmi_version: int) -> list[str]:
+    return by_name("x_tip").element_names() if fmi_version == 2 else ["x_tip"]
 
 
 def cosim_start_values() -> dict[str, float]:
@@ -186,13 +190,13 @@ def libcosim_run(fmu: str | Path, steps: int = COSIM_STEPS, step: float = COSIM_
     execution.add_observer(observer)
     names = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
     start = cosim_start_values() if start is None else start
-    missing = [n for n in _x_tip_names("2.0") + list(start) if n not in names]
+    missing = [n for n in _x_tip_names(2) + list(start) if n not in names]
     if missing:
         return {"ok": False, "error": f"the slave has no variables {missing}"}
     for n, x in start.items():
         if not execution.real_initial_value(index, names[n], float(x)):
             return {"ok": False, "error": f"setting {n} = {x}: {get_last_error_message()}"}
-    vrs = [names[n] for n in _x_tip_names("2.0")]
+    vrs = [names[n] for n in _x_tip_names(2)]
     if not execution.step(steps):
         return {"ok": False, "error": f"stepping failed: {get_last_error_message()}"}
     status = execution.status()
@@ -213,7 +217,7 @@ def fmpy_cosim_x_tip(fmu: str | Path, steps: int = COSIM_STEPS, step: float = CO
     res = fmpy.simulate_fmu(str(fmu), fmi_type="CoSimulation", start_time=0.0, stop_time=steps * step,
                             step_size=step, output_interval=step, output=names, start_values=start)
     last = res[-1]
-    if version.startswith("2"):
+    if version == 2:
         return [float(last[n]) for n in names]
     return [float(x) for x in last["x_tip"]]
 
@@ -245,8 +249,8 @@ def check_libcosim(fmu: Path) -> Verdict:
             return Verdict(tool, fmu, "FAIL", f"the co-simulation process died ({why}):\n{tail}")
         result = json.loads(out.read_text())
     if not result["ok"]:
-        if not version.startswith("2") and "Unsupported FMI version" in result["error"]:
-            return Verdict(tool, fmu, "N/A", f"FMI {version}: {result['error']} "
+        if version != 2 and "Unsupported FMI version" in result["error"]:
+            return Verdict(tool, fmu, "N/A", f"FMI {version}.0: {result['error']} "
                                              "(libcosim 0.0.6 loads FMI 1.0 and 2.0 only)")
         return Verdict(tool, fmu, "FAIL", result["error"])
     x, ref = result["x_tip"], result["fmpy_x_tip"]

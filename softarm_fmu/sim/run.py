@@ -10,14 +10,7 @@ Library use::
 it also writes ``metrics.json``, ``trajectory.csv`` and the pictures
 (``snapshots.png``, ``actuators.png``, ``timeseries.png``) into that folder.
 
-``trajectory.csv`` has one row per sample (every ``dt``): ``t``; the actuator
-states ``q_*`` and the set-points sent ``q_cmd_*`` (base_x, base_y, f1, f2, f3, p;
-NaN on the last row, where nothing was sent); ``x_tip_*``; ``length``; ``kappa``;
-the controller's ``goal_index``, ``dist_goal`` (to that goal), commanded tip
-velocity ``xdot_*`` and sensed obstacle vector ``r_o_*`` (NaN when nothing is in
-range); ``tip_clearance`` and ``body_clearance`` (signed distances, the body's
-minus ``r``; only with obstacles); the backbone points ``body_I_*`` (I = 0 at the
-base to N-1 at the tip).
+The columns of ``trajectory.csv`` are described in :mod:`softarm_fmu.sim.results`.
 
 Parameters (``--param NAME=VALUE``) are controller gains by their names
 (``K_omega``, ``K_v``, ``c``, ``v_d``, ``r_gl``, ``r_l``, ``K_P``, ``K_D``, ``K_Pz``,
@@ -46,8 +39,9 @@ from ..evaluation.metrics import clearances, compute_metrics
 from ..fmi import FMUFile, load_fmu
 from ..world.scenario import DEFAULT_TOLERANCE
 from .cosim import CosimResult, simulate
-from .params import PLANT_PREFIX, parse_params
-from .results import write_outputs
+from .params import PLANT_PREFIX, check_plant_parameters, parse_params
+from .results import RUN_FILES, write_outputs
+from ..outdir import check_out_dir
 
 __all__ = ["RunOutcome", "parse_params", "run_scenario", "execute", "write_outputs", "goals_arrays"]
 
@@ -146,7 +140,7 @@ def execute(
     if ideal:
         plant_params["tau"] = 0.0
     plant_params.update(plant)
-    f.resolve_parameters(plant_params)  # fail on a bad name/value before running anything
+    check_plant_parameters(f, plant_params)  # fail on a bad name/value before running anything
     factory = make_controller or _default_controller_factory(controller, gains, sc)
     extra = {
         "fmi_version": f.fmi_version,
@@ -154,15 +148,23 @@ def execute(
         "ideal": bool(ideal),
         "params": {**{k: v for k, v in gain_over.items()}, **{PLANT_PREFIX + k: v for k, v in plant.items()}},
         "error": None,
+        "complete": True,
     }
     try:
         res = simulate(f, sc.q_start, float(sc.duration), float(gains.dt), factory, plant_params,
                        stop_when_done=stop_when_done, progress=progress,
                        instance_name=f"{sc.name}-{controller}")
     except RunIncomplete as exc:
+        cause = exc.__cause__
+        msg = str(exc)
+        if getattr(cause, "nonfinite_setpoint", False) and extra["params"]:
+            # name what was set: one of these made the controller's arithmetic overflow
+            msg += "; values set: " + ", ".join(f"{k}={v}" for k, v in extra["params"].items())
+            exc.partial.error = (exc.partial.error or "") + msg[len(str(exc)):]
         extra["error"] = exc.partial.error
+        extra["complete"] = False
         outcome = _outcome(exc.partial, sc, gains, controller, extra)
-        raise type(exc)(str(exc), outcome) from exc.__cause__
+        raise type(exc)(msg, outcome) from cause
     return _outcome(res, sc, gains, controller, extra)
 
 
@@ -217,11 +219,21 @@ def run_scenario(
     out : path, optional
         Folder for ``metrics.json``, ``trajectory.csv`` and pictures (nothing written if ``None``).
 
+    ``out`` is checked before the run (:func:`softarm_fmu.outdir.check_out_dir`) and replaced
+    as a whole when the files are written (:func:`write_outputs`): the old complete result
+    or the new one, never a mix.  A run that ends early (an error, Ctrl-C) replaces it by
+    its recorded part (``metrics.json`` with ``"complete": false`` and ``error``,
+    ``trajectory.csv``; no pictures).
+
     Raises
     ------
-    ParameterError, ScenarioError, FMUError
+    ParameterError, ScenarioError, FMUError, OutputError
         On bad inputs or an FMU failure (then the recorded part is written to ``out`` first).
+    RunIncomplete
+        The run ended early (:class:`~softarm_fmu.errors.RunInterrupted` for Ctrl-C).
     """
+    if out is not None:
+        check_out_dir(out, allowed=RUN_FILES)
     try:
         o = execute(scenario, controller, fmi, params, ideal, fmu, progress=progress)
     except RunIncomplete as exc:
