@@ -39,9 +39,8 @@ from ..evaluation.metrics import clearances, compute_metrics
 from ..fmi import FMUFile, load_fmu
 from ..world.scenario import DEFAULT_TOLERANCE
 from .cosim import CosimResult, simulate
-from .params import PLANT_PREFIX, check_plant_parameters, parse_params
-from .results import RUN_FILES, write_outputs
-from ..outdir import check_out_dir
+from .params import PLANT_PREFIX, parse_params
+from .results import write_outputs
 
 __all__ = ["RunOutcome", "parse_params", "run_scenario", "execute", "write_outputs", "goals_arrays"]
 
@@ -140,7 +139,7 @@ def execute(
     if ideal:
         plant_params["tau"] = 0.0
     plant_params.update(plant)
-    check_plant_parameters(f, plant_params)  # fail on a bad name/value before running anything
+    f.resolve_parameters(plant_params)  # fail on a bad name/value before running anything
     factory = make_controller or _default_controller_factory(controller, gains, sc)
     extra = {
         "fmi_version": f.fmi_version,
@@ -148,23 +147,15 @@ def execute(
         "ideal": bool(ideal),
         "params": {**{k: v for k, v in gain_over.items()}, **{PLANT_PREFIX + k: v for k, v in plant.items()}},
         "error": None,
-        "complete": True,
     }
     try:
         res = simulate(f, sc.q_start, float(sc.duration), float(gains.dt), factory, plant_params,
                        stop_when_done=stop_when_done, progress=progress,
                        instance_name=f"{sc.name}-{controller}")
     except RunIncomplete as exc:
-        cause = exc.__cause__
-        msg = str(exc)
-        if getattr(cause, "nonfinite_setpoint", False) and extra["params"]:
-            # name what was set: one of these made the controller's arithmetic overflow
-            msg += "; values set: " + ", ".join(f"{k}={v}" for k, v in extra["params"].items())
-            exc.partial.error = (exc.partial.error or "") + msg[len(str(exc)):]
         extra["error"] = exc.partial.error
-        extra["complete"] = False
         outcome = _outcome(exc.partial, sc, gains, controller, extra)
-        raise type(exc)(msg, outcome) from cause
+        raise type(exc)(str(exc), outcome) from exc.__cause__
     return _outcome(res, sc, gains, controller, extra)
 
 
@@ -219,21 +210,11 @@ def run_scenario(
     out : path, optional
         Folder for ``metrics.json``, ``trajectory.csv`` and pictures (nothing written if ``None``).
 
-    ``out`` is checked before the run (:func:`softarm_fmu.outdir.check_out_dir`) and replaced
-    as a whole when the files are written (:func:`write_outputs`): the old complete result
-    or the new one, never a mix.  A run that ends early (an error, Ctrl-C) replaces it by
-    its recorded part (``metrics.json`` with ``"complete": false`` and ``error``,
-    ``trajectory.csv``; no pictures).
-
     Raises
     ------
-    ParameterError, ScenarioError, FMUError, OutputError
+    ParameterError, ScenarioError, FMUError
         On bad inputs or an FMU failure (then the recorded part is written to ``out`` first).
-    RunIncomplete
-        The run ended early (:class:`~softarm_fmu.errors.RunInterrupted` for Ctrl-C).
     """
-    if out is not None:
-        check_out_dir(out, allowed=RUN_FILES)
     try:
         o = execute(scenario, controller, fmi, params, ideal, fmu, progress=progress)
     except RunIncomplete as exc:
