@@ -2,8 +2,8 @@
  * driver.c - C test driver of the SoftArm FMU sources.
  *
  * Links the FMU sources directly (no dlopen): build twice,
- *   -DSA_DRIVER_FMI=2 with every fmu_src/SoftArm/*.c but fmi3Functions.c
- *   -DSA_DRIVER_FMI=3 with every fmu_src/SoftArm/*.c but fmi2Functions.c
+ *   -DSA_DRIVER_FMI=2 with every .c file of fmu_src/SoftArm but fmi3Functions.c
+ *   -DSA_DRIVER_FMI=3 with every .c file of fmu_src/SoftArm but fmi2Functions.c
  * and run under -fsanitize=address,undefined.  It exercises the physics
  * (against an independent transcription of docs/model.md#kinematics and #actuator-dynamics and central
  * differences), the whole FMI API of that version (CS and ME), the error
