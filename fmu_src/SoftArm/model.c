@@ -161,7 +161,27 @@ static void arm_point(sa_hd kx, sa_hd ky, sa_hd s, sa_hd pt[3], sa_hd tan[3])
     }
 }
 
-static double kappa_of(double kx, double ky) { return hypot(kx, ky); }
+/* |(kx, ky)| without hypot (glibc 2.35 versioned hypot anew, and a binary
+ * that needs no glibc newer than 2.17 loads on older systems): sqrt of the
+ * sum of squares where neither can overflow or underflow (error < 1 ulp,
+ * exact when one component is 0), else scaled by the larger component. */
+static double kappa_of(double kx, double ky)
+{
+    double a = fabs(kx), b = fabs(ky), t;
+    if (a < b) {
+        t = a;
+        a = b;
+        b = t;
+    }
+    if (isnan(b))
+        return b;
+    if (a == 0.0 || b == 0.0 || !isfinite(a))
+        return a; /* a NaN or infinite a included */
+    if (a < 1e150 && b > 1e-150)
+        return sqrt(a * a + b * b);
+    t = b / a;
+    return a * sqrt(1.0 + t * t);
+}
 
 static double phi_of(double kx, double ky)
 {
