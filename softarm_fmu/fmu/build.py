@@ -13,7 +13,8 @@ and ``sources/`` (the C files of that FMI version, every header, and for FMI 3.0
 Building is incremental: a content digest of the sources, the variable table,
 the generator code and the compiler command is stored next to the FMU
 (``<fmu>.stamp``); :func:`build_fmu` recompiles only when the FMU or its stamp
-is missing or the digest differs.  The content digest (the same without the
+is missing, the digest differs or the FMU file no longer has the size and SHA-256
+the stamp recorded.  The content digest (the same without the
 compiler) and the rendered model description of each FMI version give that
 version's ``guid`` / ``instantiationToken`` (:func:`~.model_description.fmu_token`),
 so the FMI 2.0 and 3.0 tokens differ.
@@ -43,6 +44,7 @@ from typing import Iterator, Sequence
 from . import codegen, model_description as md
 from .. import variables
 from ..errors import BuildError
+from ..outdir import check_out_dir
 from ..resources import default_build_dir, fmu_src_dir, package_data_dir
 
 #: Compiler flags (besides include directories, definitions, sources, output and ``-lm``).
@@ -225,9 +227,10 @@ def fmu_filename(fmi_version: int | str) -> str:
 
 
 # --------------------------------------------------------------------------- compile + package
-def _compile(stage: Path, fmi_version: int, c_names: Sequence[str], cc: Sequence[str]) -> Path:
-    """Compile ``stage/sources`` into ``stage/binaries/<platform>/SoftArm.<ext>``."""
-    out = stage / "binaries" / platform_dir(fmi_version) / (md.MODEL_IDENTIFIER + library_suffix())
+def _compile(stage: Path, fmi_version: int, c_names: Sequence[str], cc: Sequence[str],
+             identifier: str = md.MODEL_IDENTIFIER) -> Path:
+    """Compile ``stage/sources`` into ``stage/binaries/<platform>/<identifier>.<ext>``."""
+    out = stage / "binaries" / platform_dir(fmi_version) / (identifier + library_suffix())
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = (list(cc) + list(CFLAGS) + ["-Isources", f"-I{fmi_headers_dir()}"]
            + [f"sources/{n}" for n in c_names] + ["-o", str(out.relative_to(stage))] + list(LIBS))
@@ -237,7 +240,7 @@ def _compile(stage: Path, fmi_version: int, c_names: Sequence[str], cc: Sequence
         raise BuildError(f"cannot run the C compiler {cc[0]!r}: {exc}") from None
     if proc.returncode != 0 or not out.is_file():
         raise BuildError(
-            f"compiling the FMI {fmi_version}.0 SoftArm FMU failed (exit {proc.returncode}):\n"
+            f"compiling the FMI {fmi_version}.0 {identifier} FMU failed (exit {proc.returncode}):\n"
             f"$ {shlex.join(cmd)}\n{proc.stdout}{proc.stderr}".rstrip()
         )
     return out
@@ -360,10 +363,30 @@ def _stamp_matches(fmu: Path, stamp: dict | None, digest: str, token: str) -> bo
     """``True`` if ``fmu`` exists and its stamp has this build digest and token.
 
     The token is checked too, so an FMU written by an older token scheme (whose
-    digest may coincide) is rebuilt.
+    digest may coincide) is rebuilt, and so are the FMU's own size and digest, so a
+    truncated, damaged or replaced FMU file is rebuilt (the inputs alone would call it
+    up to date).
     """
     return (fmu.is_file() and stamp is not None and stamp.get("digest") == digest
-            and stamp.get("token") == token)
+            and stamp.get("token") == token and _fmu_intact(fmu, stamp))
+
+
+def fmu_file_digest(fmu: Path) -> str:
+    """SHA-256 of the FMU file itself (the stamp records it: a truncated or replaced FMU is rebuilt)."""
+    h = hashlib.sha256()
+    with open(fmu, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _fmu_intact(fmu: Path, stamp: dict) -> bool:
+    """``True`` if ``fmu`` has the size and digest its stamp recorded when it was written."""
+    try:
+        return (fmu.stat().st_size == stamp.get("fmu_size")
+                and fmu_file_digest(fmu) == stamp.get("fmu_sha256"))
+    except OSError:
+        return False
 
 
 def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, force: bool = False) -> Path:
@@ -393,6 +416,7 @@ def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, 
     """
     v = fmi_major(fmi_version)
     out = (Path(out_dir) if out_dir is not None else default_build_dir()).resolve()
+    check_out_dir(out, option="output folder")  # a file, under a file, not writable: OutputError
     out.mkdir(parents=True, exist_ok=True)
     src = fmu_src_dir()
     fmu = out / fmu_filename(v)
@@ -413,7 +437,8 @@ def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, 
         c_files, headers = source_files(v, src)
         info = {"digest": digest, "content_digest": content, "token": token, "fmi_version": v,
                 "platform": platform_dir(v), "compiler": shlex.join(cc),
-                "sources": [p.name for p in c_files + headers]}
+                "sources": [p.name for p in c_files + headers],
+                "fmu_size": fmu.stat().st_size, "fmu_sha256": fmu_file_digest(fmu)}
         stamp_path(fmu).write_text(json.dumps(info, indent=1) + "\n")
         return fmu
 
@@ -422,6 +447,9 @@ def cli_build(args: argparse.Namespace) -> int:
     """``softarm build``: build the requested FMU(s) and print one path per line."""
     which = getattr(args, "fmi", "all") or "all"
     versions = (2, 3) if which == "all" else (fmi_major(which),)
+    from .nav_build import build_nav_fmu  # the controller FMU SoftArmNav, built beside the plant
+
     for v in versions:
         print(build_fmu(v, getattr(args, "out", None), force=bool(getattr(args, "force", False))))
+        print(build_nav_fmu(v, getattr(args, "out", None), force=bool(getattr(args, "force", False))))
     return 0
