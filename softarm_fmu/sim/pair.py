@@ -1,0 +1,358 @@
+"""Two FMUs in one loop: the SoftArm plant and the SoftArmNav controller FMU.
+
+* :func:`nav_parameters` -- the SoftArmNav parameters that make the FMU the same controller as
+  a Python :class:`~softarm_fmu.controller.core.Controller` configuration (gains, plant
+  values, goals, obstacles, field, clearance radius, start set-points); a scenario with more
+  goals or obstacles than the FMU holds is a :class:`~softarm_fmu.errors.ParameterError`
+  naming the count and the capacity.
+* :func:`run_pair` -- the minimal Gauss-Seidel master of the two FMUs.  Per step ``t_k``:
+  read the plant outputs (``q, x_tip, J, kappa``), set them as the controller's inputs, step
+  the controller (it computes from the inputs at ``t_k``), read its ``q_cmd``, set the
+  plant's ``q_cmd``, step the plant.  This is the Python master's order
+  (:mod:`softarm_fmu.sim.cosim`), so both give the same trajectories.
+* :class:`NavFMUController` -- SoftArmNav behind the Python master's controller protocol
+  (:class:`~softarm_fmu.sim.cosim.ControllerLike`), so ``cosim.simulate`` /
+  ``run.execute(make_controller=...)`` run it with their recording and metrics.
+
+The importer of :mod:`softarm_fmu.fmi` transfers Float64 only; the few Int32 / Boolean
+values (counts, kinds, ``goal_index``, ``done``) go through the FMI functions of the same
+instance (:class:`_Typed`).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..controller.gains import Gains
+from ..errors import FMUError, ParameterError
+from ..fmi import FMUFile, FMUInstance, load_fmu
+from ..fmu import nav_variables as nv
+from ..telemetry import Channel
+from ..world.obstacles import Box, Rectangle, Sphere
+
+__all__ = ["nav_parameters", "NavFMUController", "run_pair", "PairResult", "PLANT_OUTPUTS"]
+
+#: Plant outputs the controller FMU reads (its inputs of the same names).
+PLANT_OUTPUTS: tuple[str, ...] = ("q", "x_tip", "J", "kappa")
+#: Controller outputs read after each of its steps.
+NAV_OUTPUTS: tuple[str, ...] = ("q_cmd", "xdot", "r_o", "goal_time")
+
+
+def nav_parameters(gains: Gains, plant: Any, goals: Sequence[Any], obstacles: Sequence[Any], q0: Sequence[float],
+                   kind: str = "mfi", clearance_radius: float | None = None) -> dict[str, np.ndarray]:
+    """SoftArmNav parameter values (name -> flat array) of a Python controller configuration.
+
+    Parameters
+    ----------
+    gains : Gains
+    plant : PlantInfo or similar
+        ``r, E, p0, l0, q_min, q_max``.
+    goals : sequence of Goal
+    obstacles : sequence of Sphere, Rectangle, Box
+    q0 : 6 floats
+        Start set-points (the plant's start state).
+    kind : {"mfi", "efp"}
+    clearance_radius : float, optional
+        Default the plant's ``r`` (as :class:`~softarm_fmu.controller.core.Controller`).
+
+    Raises
+    ------
+    ParameterError
+        More goals or obstacles than the FMU holds, no goal, an unknown kind or obstacle type.
+    """
+    if kind not in nv.FIELDS:
+        raise ParameterError(f"controller kind must be one of {list(nv.FIELDS)}, got {kind!r}")
+    if not 1 <= len(goals) <= nv.MAX_GOALS:
+        raise ParameterError(f"the scenario has {len(goals)} goals; SoftArmNav holds 1 to {nv.MAX_GOALS}")
+    if len(obstacles) > nv.MAX_OBSTACLES:
+        raise ParameterError(f"the scenario has {len(obstacles)} obstacles; SoftArmNav holds at most "
+                             f"{nv.MAX_OBSTACLES}")
+    p: dict[str, Any] = {
+        "r": plant.r, "E": plant.E, "p0": plant.p0, "l0": plant.l0,
+        "q_min": np.asarray(plant.q_min, dtype=float), "q_max": np.asarray(plant.q_max, dtype=float),
+        **{k: getattr(gains, "lambda_" if k == "lambda" else k) for k in nv.GAIN_DEFAULTS},
+        "r_ref": np.asarray(gains.r_ref, dtype=float),
+        "clearance_radius": float(plant.r) if clearance_radius is None else float(clearance_radius),
+        "field": nv.FIELDS[kind], "q0": np.asarray(q0, dtype=float),
+        "n_goals": len(goals), "n_obstacles": len(obstacles),
+    }
+    G, O = nv.MAX_GOALS, nv.MAX_OBSTACLES
+    pos, tol = np.zeros((G, 3)), np.full(G, nv.GOAL_TOLERANCE_DEFAULT)
+    for i, g in enumerate(goals):
+        pos[i] = np.asarray(g.position, dtype=float)
+        tol[i] = float(g.tolerance)
+    kinds = np.zeros(O, dtype=int)
+    center, radius, size = np.zeros((O, 3)), np.zeros(O), np.zeros((O, 3))
+    u, v = np.tile([1.0, 0.0, 0.0], (O, 1)), np.tile([0.0, 0.0, 1.0], (O, 1))
+    for i, ob in enumerate(obstacles):
+        center[i] = ob.center
+        if isinstance(ob, Sphere):
+            kinds[i], radius[i] = nv.OBSTACLE_KINDS["sphere"], ob.radius
+        elif isinstance(ob, Rectangle):
+            kinds[i] = nv.OBSTACLE_KINDS["rectangle"]
+            u[i], v[i], size[i, :2] = ob.u, ob.v, ob.size  # Rectangle's orthonormalised axes
+        elif isinstance(ob, Box):
+            kinds[i], size[i] = nv.OBSTACLE_KINDS["box"], ob.size
+        else:
+            raise ParameterError(f"obstacle {i + 1} is a {type(ob).__name__}; SoftArmNav knows spheres, "
+                                 "rectangles and boxes")
+    p.update(goal_pos=pos, goal_tol=tol, obs_kind=kinds, obs_center=center, obs_radius=radius, obs_u=u,
+             obs_v=v, obs_size=size)
+    return {k: np.atleast_1d(np.asarray(x)).reshape(-1) for k, x in p.items()}
+
+
+class _Typed:
+    """Int32 / Boolean transfers of one instance (FMI 2.0 Integer/Boolean, FMI 3.0 Int32/Boolean)."""
+
+    def __init__(self, inst: FMUInstance) -> None:
+        self.inst = inst
+        v = inst.fmi_version
+        if v == 2:
+            self.int_t, self.bool_t = ctypes.c_int, ctypes.c_int
+            names = ("fmi2SetInteger", "fmi2GetInteger", "fmi2GetBoolean")
+        else:
+            self.int_t, self.bool_t = ctypes.c_int32, ctypes.c_bool
+            names = ("fmi3SetInt32", "fmi3GetInt32", "fmi3GetBoolean")
+        self.names = names
+        self.fns = [inst._f[n] for n in names]  # the instance's bound FMI functions
+
+    def _vrs(self, refs: Sequence[Any]) -> tuple[Any, int, int]:
+        vrs = [vr for r in refs for vr in r.vrs]
+        return (ctypes.c_uint32 * len(vrs))(*vrs), len(vrs), sum(r.size for r in refs)
+
+    def _call(self, k: int, refs: Sequence[Any], buf: Any) -> None:
+        vrs, nvr, nval = self._vrs(refs)
+        args = (self.inst.component, vrs, nvr, buf) + ((nval,) if self.inst.fmi_version == 3 else ())
+        st = self.fns[k](*args)
+        if st >= 3:
+            raise self.inst._error(f"{self.names[k]}({[r.name for r in refs]})", st)
+
+    def set_int(self, ref: Any, values: Sequence[int]) -> None:
+        buf = (self.int_t * ref.size)(*[int(x) for x in values])
+        self._call(0, [ref], buf)
+
+    def getter(self, refs: Sequence[Any], boolean: bool) -> Any:
+        """A function returning the current values (a ctypes buffer, reused)."""
+        n = sum(r.size for r in refs)
+        buf = ((self.bool_t if boolean else self.int_t) * n)()
+        vrs, nvr, nval = self._vrs(refs)
+        fn = self.fns[2 if boolean else 1]
+        comp = self.inst.component
+        extra = (nval,) if self.inst.fmi_version == 3 else ()
+        name = self.names[2 if boolean else 1]
+
+        def get() -> Any:
+            st = fn(comp, vrs, nvr, buf, *extra)
+            if st >= 3:
+                raise self.inst._error(f"{name}({[r.name for r in refs]})", st)
+            return buf
+        return get
+
+
+def _open_nav(fmu: FMUFile, params: Mapping[str, np.ndarray], name: str, t0: float) -> tuple[FMUInstance, _Typed]:
+    """Instantiate SoftArmNav, set ``params``, initialise (Step Mode on return)."""
+    if fmu.model_identifier != nv.MODEL_IDENTIFIER:
+        raise FMUError(f"{fmu.path.name!r} is {fmu.model_identifier!r}, not the controller FMU "
+                       f"{nv.MODEL_IDENTIFIER!r}")
+    inst = fmu.instantiate(name)
+    try:
+        typed = _Typed(inst)
+        for k, values in params.items():
+            ref = fmu.variable(k)
+            if ref.type == "Int32":
+                typed.set_int(ref, values)
+            else:
+                inst.set_float64(k, values)
+        inst.enter_initialization(t0)
+        inst.exit_initialization()
+    except BaseException:
+        inst.free()
+        raise
+    return inst, typed
+
+
+class NavFMUController:
+    """SoftArmNav as a controller of the Python master (:class:`~softarm_fmu.sim.cosim.ControllerLike`).
+
+    Parameters
+    ----------
+    fmu : path or FMUFile
+        A SoftArmNav FMU (FMI 2.0 or 3.0).
+    params : mapping
+        Its parameters (:func:`nav_parameters`); ``q0`` is replaced at :meth:`reset`.
+
+    Each :meth:`step` is one ``doStep`` of the FMU at ``t_k = k dt`` with the plant outputs
+    as inputs; ``goals_reached_at`` comes from the FMU's ``goal_time``.  Call :meth:`close`
+    (or use ``with``) to free the instance.
+    """
+
+    inputs: tuple[str, ...] = PLANT_OUTPUTS
+    telemetry: dict[str, Channel] = {"xdot": Channel((3,)), "goal_index": Channel((), -1, "int64"),
+                                     "r_o": Channel((3,))}
+
+    def __init__(self, fmu: str | Path | FMUFile, params: Mapping[str, np.ndarray], name: str = "softarmnav") -> None:
+        self.fmu = fmu if isinstance(fmu, FMUFile) else load_fmu(fmu)
+        self.params = dict(params)
+        self.name = name
+        self.dt = float(self.params["dt"][0])
+        self.n_goals = int(self.params["n_goals"][0])
+        self.inst: FMUInstance | None = None
+        self.done = False
+        self.goals_reached_at: list[float | None] = [None] * self.n_goals
+        self._k = 0
+
+    def reset(self, q0: np.ndarray, x_tip0: np.ndarray) -> None:
+        """(Re)instantiate with ``q0`` as the start set-points."""
+        self.close()
+        self.params["q0"] = np.asarray(q0, dtype=float).reshape(6)
+        inst, typed = _open_nav(self.fmu, self.params, self.name, 0.0)
+        self.inst = inst
+        f = self.fmu
+        self._w = inst.writer(PLANT_OUTPUTS)
+        self._views = [self._w[n] for n in PLANT_OUTPUTS]
+        self._r = inst.reader(NAV_OUTPUTS)
+        self._qc, self._xd, self._ro, self._gt = (self._r[n] for n in NAV_OUTPUTS)
+        self._gi = typed.getter([f.variable("goal_index")], boolean=False)
+        self._bo = typed.getter([f.variable("done"), f.variable("sensed")], boolean=True)
+        self._k = 0
+        self.done = False
+        self.goals_reached_at = [None] * self.n_goals
+        self._tele: tuple[Any, ...] = (None, -1, None)
+
+    def step(self, q: np.ndarray, x_tip: np.ndarray, J: np.ndarray, kappa: Any) -> np.ndarray:
+        """One ``doStep`` of the controller FMU from the plant outputs at ``t_k``; returns ``q_cmd``."""
+        assert self.inst is not None, "reset() first"
+        for view, val in zip(self._views, (q, x_tip, J, kappa)):
+            view[...] = val
+        self._w.write()
+        self.inst.do_step(self._k * self.dt, self.dt)
+        self._k += 1
+        self._r.read()
+        gi = self._gi()[0]
+        done, sensed = self._bo()
+        if bool(done) != self.done or gi != self._tele[1]:  # a goal was reached
+            self.goals_reached_at = [float(t) if t >= 0 else None for t in self._gt[: self.n_goals]]
+        self.done = bool(done)
+        self._tele = (self._xd.copy(), int(gi), self._ro.copy() if sensed else None)
+        return self._qc.copy()
+
+    def telemetry_values(self) -> tuple[Any, ...]:
+        """``xdot``, ``goal_index``, ``r_o`` (``None`` when nothing is sensed) after the last step."""
+        return self._tele
+
+    def finish(self) -> None:
+        """Read ``goal_time`` into ``goals_reached_at``."""
+        if self.inst is not None:
+            gt = self._gt[: self.n_goals]
+            self.goals_reached_at = [float(t) if t >= 0 else None for t in gt]
+
+    def close(self) -> None:
+        """Free the FMU instance (idempotent)."""
+        if self.inst is not None:
+            self.finish()
+            self.inst.free()
+            self.inst = None
+
+    def __enter__(self) -> "NavFMUController":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass
+class PairResult:
+    """What :func:`run_pair` recorded: sample ``k`` at ``t[k] = k dt`` (``q_cmd``: sent at ``t[k]``)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    x_tip: np.ndarray
+    q_cmd: np.ndarray
+    xdot: np.ndarray
+    goal_index: np.ndarray
+    done: bool
+    goals_reached_at: list[float | None]
+    steps: int
+    wall_time_s: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def run_pair(plant: str | Path | FMUFile, controller: str | Path | FMUFile, nav_params: Mapping[str, np.ndarray],
+             q_start: Sequence[float], duration: float, plant_params: Mapping[str, Any] | None = None, *,
+             stop_when_done: bool = True, hold_s: float = 0.5) -> PairResult:
+    """Co-simulate the plant FMU with the SoftArmNav FMU (Gauss-Seidel, step ``dt`` of ``nav_params``).
+
+    The plant starts at ``q_start`` with ``q_cmd = q_start``; the controller's ``q0`` is set to
+    it.  Stops ``hold_s`` after the controller reports ``done`` (as the Python master).
+    """
+    pf = plant if isinstance(plant, FMUFile) else load_fmu(plant)
+    cf = controller if isinstance(controller, FMUFile) else load_fmu(controller)
+    dt = float(np.asarray(nav_params["dt"]).reshape(-1)[0])
+    if not (math.isfinite(duration) and duration >= 0):
+        raise ParameterError(f"duration = {duration!r} must be a non-negative number of seconds")
+    n = int(round(duration / dt))
+    q0 = np.asarray(q_start, dtype=float).reshape(6)
+    params = {**nav_params, "q0": q0}
+    t_rec = np.full(n + 1, np.nan)
+    rec = {k: np.full((n + 1, s), np.nan) for k, s in (("q", 6), ("x_tip", 3), ("q_cmd", 6), ("xdot", 3))}
+    gidx = np.full(n + 1, -1, dtype=np.int64)
+    wall0 = time.perf_counter()
+    p = pf.instantiate("plant")
+    c = None
+    try:
+        if plant_params:
+            p.set_parameters(plant_params)
+        p.set_float64("q", q0)
+        p.set_float64("q_cmd", q0)
+        p.enter_initialization(0.0, n * dt)
+        p.exit_initialization()
+        c, typed = _open_nav(cf, params, "controller", 0.0)
+        p_out = p.reader(PLANT_OUTPUTS)        # plant -> controller, one call each way
+        c_in = c.writer(PLANT_OUTPUTS)
+        c_out = c.reader(("q_cmd", "xdot", "goal_time"))
+        p_in = p.writer(("q_cmd",))
+        get_gi = typed.getter([cf.variable("goal_index")], boolean=False)
+        get_done = typed.getter([cf.variable("done")], boolean=True)
+        hold = int(round(hold_s / dt))
+        done_at = -1
+        k = 0
+        while True:
+            p_out.read()
+            t_rec[k] = k * dt
+            rec["q"][k], rec["x_tip"][k] = p_out["q"], p_out["x_tip"]
+            if k == n:
+                break
+            c_in.values[:] = p_out.values
+            c_in.write()
+            c.do_step(k * dt, dt)
+            c_out.read()
+            p_in.values[:] = c_out["q_cmd"]
+            rec["q_cmd"][k], rec["xdot"][k] = c_out["q_cmd"], c_out["xdot"]
+            gidx[k] = get_gi()[0]
+            p_in.write()
+            p.do_step(k * dt, dt)
+            k += 1
+            if stop_when_done and done_at < 0 and get_done()[0]:
+                done_at = k - 1
+            if done_at >= 0 and k - 1 - done_at >= hold:
+                p_out.read()
+                t_rec[k] = k * dt
+                rec["q"][k], rec["x_tip"][k] = p_out["q"], p_out["x_tip"]
+                break
+        gt = c_out["goal_time"][: int(np.asarray(params["n_goals"]).reshape(-1)[0])]
+        done = bool(get_done()[0])
+        p.terminate()
+        c.terminate()
+    finally:
+        p.free()
+        if c is not None:
+            c.free()
+    m = k + 1
+    return PairResult(t_rec[:m], rec["q"][:m], rec["x_tip"][:m], rec["q_cmd"][:m], rec["xdot"][:m], gidx[:m],
+                      done, [float(x) if x >= 0 else None for x in gt], k, time.perf_counter() - wall0)
