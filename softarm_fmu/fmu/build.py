@@ -444,12 +444,21 @@ def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, 
 
 
 def cli_build(args: argparse.Namespace) -> int:
-    """``softarm build``: build the requested FMU(s) and print one path per line."""
+    """``softarm build``: build the requested FMU(s) and print one path per line.
+
+    ``args.model``: ``"SoftArm"`` (the plant; the default when the namespace has no
+    ``model``), ``"SoftArmNav"`` (the controller FMU, :mod:`.nav_build`) or ``"all"``
+    (the command line's default: plant, then controller, per FMI version).
+    """
+    from .nav_build import build_nav_fmu
+
     which = getattr(args, "fmi", "all") or "all"
     versions = (2, 3) if which == "all" else (fmi_major(which),)
-    from .nav_build import build_nav_fmu  # the controller FMU SoftArmNav, built beside the plant
-
+    model = getattr(args, "model", None) or md.MODEL_IDENTIFIER
+    builders = {"SoftArm": [build_fmu], "SoftArmNav": [build_nav_fmu], "all": [build_fmu, build_nav_fmu]}
+    if model not in builders:
+        raise BuildError(f"unknown model {model!r}; expected one of {list(builders)}")
     for v in versions:
-        print(build_fmu(v, getattr(args, "out", None), force=bool(getattr(args, "force", False))))
-        print(build_nav_fmu(v, getattr(args, "out", None), force=bool(getattr(args, "force", False))))
+        for b in builders[model]:
+            print(b(v, getattr(args, "out", None), force=bool(getattr(args, "force", False))))
     return 0

@@ -151,6 +151,38 @@ def _x_tip_names(fmi_version: int) -> list[str]:
     return by_name("x_tip").element_names() if fmi_version == 2 else ["x_tip"]
 
 
+#: SoftArmNav's libcosim run: a constant plant reading as its inputs (straight arm at the start
+#: configuration; a Jacobian that moves the tip with the base and the pressure), default parameters;
+#: the set-points ``q_cmd`` are compared with fmpy's.
+NAV_COSIM_INPUTS: dict[str, tuple[float, ...]] = {
+    "q": (0.0, 0.0, 0.5, 0.5, 0.5, 1.2e5), "x_tip": (0.0, 0.0, 0.1168),
+    "J": (1.0, 0, 0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1.5e-6),
+}
+
+
+def _model_identifier(fmu: str | Path) -> str:
+    """Co-Simulation modelIdentifier of an FMU file (``""`` if unreadable)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            cs = ET.fromstring(zf.read("modelDescription.xml")).find("CoSimulation")
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+        return ""
+    return "" if cs is None else str(cs.get("modelIdentifier", ""))
+
+
+def _run_profile(fmu: str | Path, fmi_version: int) -> tuple[str, list[str], dict[str, float]]:
+    """(compared output, its FMI names, FMI 2.0 start values) of the libcosim / fmpy runs of ``fmu``."""
+    if _model_identifier(fmu) == "SoftArmNav":
+        from .nav_variables import by_name as nav_var
+
+        start = {n: float(x) for k, vals in NAV_COSIM_INPUTS.items()
+                 for n, x in zip(nav_var(k).element_names(), vals, strict=True)}
+        return "q_cmd", nav_var("q_cmd").element_names() if fmi_version == 2 else ["q_cmd"], start
+    return "x_tip", _x_tip_names(fmi_version), cosim_start_values()
+
+
 def cosim_start_values() -> dict[str, float]:
     """FMI 2.0 start values of the libcosim run: ``q_cmd[j]`` = :data:`COSIM_Q_CMD`."""
     return dict(zip(by_name("q_cmd").element_names(), COSIM_Q_CMD, strict=True))
@@ -189,14 +221,15 @@ def libcosim_run(fmu: str | Path, steps: int = COSIM_STEPS, step: float = COSIM_
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
     names = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
-    start = cosim_start_values() if start is None else start
-    missing = [n for n in _x_tip_names(2) + list(start) if n not in names]
+    _, compared, default_start = _run_profile(fmu, 2)
+    start = default_start if start is None else start
+    missing = [n for n in compared + list(start) if n not in names]
     if missing:
         return {"ok": False, "error": f"the slave has no variables {missing}"}
     for n, x in start.items():
         if not execution.real_initial_value(index, names[n], float(x)):
             return {"ok": False, "error": f"setting {n} = {x}: {get_last_error_message()}"}
-    vrs = [names[n] for n in _x_tip_names(2)]
+    vrs = [names[n] for n in compared]
     if not execution.step(steps):
         return {"ok": False, "error": f"stepping failed: {get_last_error_message()}"}
     status = execution.status()
@@ -212,14 +245,14 @@ def fmpy_cosim_x_tip(fmu: str | Path, steps: int = COSIM_STEPS, step: float = CO
     import fmpy
 
     version = fmi_version_of(Path(fmu))
-    names = _x_tip_names(version)
-    start = cosim_start_values() if start is None else start
+    label, names, default_start = _run_profile(fmu, version)
+    start = default_start if start is None else start
     res = fmpy.simulate_fmu(str(fmu), fmi_type="CoSimulation", start_time=0.0, stop_time=steps * step,
                             step_size=step, output_interval=step, output=names, start_values=start)
     last = res[-1]
     if version == 2:
         return [float(last[n]) for n in names]
-    return [float(x) for x in last["x_tip"]]
+    return [float(x) for x in last[label]]
 
 
 def _child_main(fmu: str, out: str) -> None:  # pragma: no cover - runs in the child process
@@ -257,8 +290,9 @@ def check_libcosim(fmu: Path) -> Verdict:
     dev = max(abs(a - b) / max(abs(b), 1e-300) if b else abs(a) for a, b in zip(x, ref))
     finite = all(math.isfinite(a) for a in x)
     t = result["time_ns"] * 1e-9
-    detail = (f"{COSIM_STEPS} steps of {COSIM_STEP} s to t = {t:.6g} s; x_tip = "
-              f"[{', '.join(f'{a:.15g}' for a in x)}] m; max relative deviation from fmpy {dev:.3g}")
+    label = _run_profile(fmu, version)[0]
+    detail = (f"{COSIM_STEPS} steps of {COSIM_STEP} s to t = {t:.6g} s; {label} = "
+              f"[{', '.join(f'{a:.15g}' for a in x)}]; max relative deviation from fmpy {dev:.3g}")
     if not finite or dev > COSIM_RTOL:
         return Verdict(tool, fmu, "FAIL", detail + f" (limit {COSIM_RTOL:g}, finite: {finite})")
     return Verdict(tool, fmu, "PASS", detail)
@@ -286,8 +320,9 @@ def iter_verdicts(fmus: Sequence[str | Path]) -> Iterator[Verdict]:
     paths = [Path(p) for p in fmus]
     if not paths:
         from .build import build_fmu
+        from .nav_build import build_nav_fmu
 
-        paths = [build_fmu(2), build_fmu(3)]
+        paths = [build_fmu(2), build_fmu(3), build_nav_fmu(2), build_nav_fmu(3)]
     for p in paths:
         if not p.is_file():
             raise SoftArmError(f"FMU {str(p)!r} does not exist; expected a .fmu file")
