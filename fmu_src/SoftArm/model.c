@@ -456,12 +456,61 @@ static const struct {
     {"q", RULE_FINITE},
 };
 
+/* Physical bounds (SI units), beyond the rules above.  They are far outside
+ * any arm this model describes, and inside them the kinematics stays finite
+ * in double precision (no square of a length, force or modulus overflows,
+ * r^4 does not underflow).  What still overflows at the corners (e.g. a
+ * tiny tau with a large range in Model Exchange) is refused where it is
+ * evaluated: the glue checks every calculated value (fmu_instance.c). */
+static const struct {
+    const char *name;
+    double lo, hi;
+    const char *what;
+} BOUNDS[] = {
+    {"r", SA_R_MIN, SA_R_MAX, "m (cross-section radius: a continuum beam from a nanometre to a kilometre)"},
+    {"E", SA_E_MIN, SA_E_MAX, "Pa (Young's modulus: from the softest gels to beyond diamond)"},
+    {"l0", SA_L0_MIN, SA_L0_MAX, "m (relaxed length: from a nanometre to a kilometre)"},
+    {"p0", -SA_P_MAX, SA_P_MAX, "Pa (pressure: beyond any pneumatic actuator)"},
+};
+
+/* Bound of |q_j|, |q_min_j|, |q_max_j| per actuator coordinate. */
+static const double Q_BOUND[SA_NQ] = {SA_XY_MAX, SA_XY_MAX, SA_F_MAX, SA_F_MAX, SA_F_MAX, SA_P_MAX};
+static const char *const Q_BOUND_WHAT[SA_NQ] = {
+    "m (base position: within a thousand kilometres)", "m (base position: within a thousand kilometres)",
+    "N (tendon force: within a giganewton)", "N (tendon force: within a giganewton)",
+    "N (tendon force: within a giganewton)", "Pa (pressure: beyond any pneumatic actuator)",
+};
+
+/* The physical bound of element index1 of name: 1 and lo, hi, what if it
+ * has one. */
+static int bound_of(const char *name, size_t index1, double *lo, double *hi, const char **what)
+{
+    size_t i;
+    for (i = 0; i < sizeof BOUNDS / sizeof BOUNDS[0]; ++i) {
+        if (strcmp(BOUNDS[i].name, name) == 0) {
+            *lo = BOUNDS[i].lo;
+            *hi = BOUNDS[i].hi;
+            *what = BOUNDS[i].what;
+            return 1;
+        }
+    }
+    if ((strcmp(name, "q") == 0 || strcmp(name, "q_min") == 0 || strcmp(name, "q_max") == 0)
+        && index1 >= 1 && index1 <= SA_NQ) {
+        *hi = Q_BOUND[index1 - 1];
+        *lo = -*hi;
+        *what = Q_BOUND_WHAT[index1 - 1];
+        return 1;
+    }
+    return 0;
+}
+
 int sa_check_value(const char *name, size_t index1, double v, char *msg, size_t n)
 {
     size_t i;
     int rule = RULE_NONE;
-    char el[64], val[40];
-    const char *what = NULL;
+    char el[64], val[40], a[40], b[40];
+    const char *what = NULL, *unit = NULL;
+    double lo, hi;
 
     if (!name)
         return 0;
@@ -487,12 +536,20 @@ int sa_check_value(const char *name, size_t index1, double v, char *msg, size_t 
     default:
         break;
     }
+    if (!what && bound_of(name, index1, &lo, &hi, &unit) && !(v >= lo && v <= hi))
+        what = "is outside its physical range";
     if (!what)
         return 0;
     if (msg && n > 0) {
         sa_element_name(name, 0, index1, el, sizeof el);
         sa_format_double(v, val, sizeof val);
-        snprintf(msg, n, "%s = %s %s", el, val, what);
+        if (unit) {
+            sa_format_double(lo, a, sizeof a);
+            sa_format_double(hi, b, sizeof b);
+            snprintf(msg, n, "%s = %s %s: expected a value in [%s, %s] %s", el, val, what, a, b, unit);
+        } else {
+            snprintf(msg, n, "%s = %s %s", el, val, what);
+        }
     }
     return 1;
 }

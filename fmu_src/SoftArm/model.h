@@ -140,13 +140,28 @@ void sa_actuator_step(const sa_params *p, const double q0[SA_NQ],
                       const double u[SA_NQ], double h, double q1[SA_NQ],
                       int saturated[SA_NQ]);
 
+/* Physical bounds of the parameters and states (SI units; sa_check_value). */
+#define SA_R_MIN 1e-9     /* r [m] */
+#define SA_R_MAX 1e3
+#define SA_E_MIN 1.0      /* E [Pa] */
+#define SA_E_MAX 1e13
+#define SA_L0_MIN 1e-9    /* l0 [m] */
+#define SA_L0_MAX 1e3
+#define SA_P_MAX 1e10     /* |p0|, |p|, |q_min[6]|, |q_max[6]| [Pa] */
+#define SA_XY_MAX 1e6     /* |x_b|, |y_b| and their range [m] */
+#define SA_F_MAX 1e9      /* |f_i| and their range [N] */
+
 /* Validation.  Each returns 0 if valid; otherwise 1 and writes a message that
  * names the variable (1-based element index as in the FMI 2.0 names), e.g.
  * "r = -0.1 must be > 0", into msg (size n, always NUL-terminated).
  *
  * sa_check_value: the rule for one element of the variable called name
  *   ("r", "E", "l0": finite and > 0; "p0", "q_min", "q_max", "q_cmd", "q":
- *   finite; "tau", "rate_max": finite and >= 0; other names: no rule).
+ *   finite; "tau", "rate_max": finite and >= 0; other names: no rule), and
+ *   the physical bounds above: r in [SA_R_MIN, SA_R_MAX], E in [SA_E_MIN,
+ *   SA_E_MAX], l0 in [SA_L0_MIN, SA_L0_MAX], |p0| <= SA_P_MAX; q, q_min and
+ *   q_max elementwise within +-(SA_XY_MAX, SA_XY_MAX, SA_F_MAX x 3,
+ *   SA_P_MAX).  q_cmd has no bound: it is clamped into [q_min, q_max].
  *   index1 = 0 for a scalar, k (1-based) for element k of an array.
  * sa_check_param_values: the rule of every parameter element.
  * sa_check_params: sa_check_param_values, and q_min <= q_max elementwise.
