@@ -31,6 +31,14 @@ def _add_params(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_dask(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--dask", action="store_true",
+                   help="run through dask.distributed on a LocalCluster of --workers processes "
+                        "(needs the [dask] extra)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run through an existing Dask cluster (the FMU is shipped to its workers)")
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``softarm``."""
     ap = argparse.ArgumentParser(prog="softarm", description=__doc__.splitlines()[0])
@@ -71,7 +79,25 @@ def parser() -> argparse.ArgumentParser:
                    help="environment distribution (default paper; clutter: the first generator)")
     _add_params(p)
     p.add_argument("--out", default=None, help="output folder (default: out/bench)")
+    _add_dask(p)
     p.set_defaults(func=_lazy("softarm_fmu.studies.bench:cli_bench"))
+
+    p = sub.add_parser("sweep", help="grid of parameter values, each cell on every scene: success and time maps")
+    p.add_argument("scenario", nargs="?", default=None,
+                   help="built-in scenario name or TOML path (one scene); or use --env")
+    p.add_argument("--env", default=None, metavar="NAME", help="bench environment distribution (--seeds scenes)")
+    p.add_argument("--seeds", type=int, default=None, help="number of --env scenes, seeds 0..N-1 (default 10)")
+    p.add_argument("--controller", choices=["mfi", "efp"], default="mfi")
+    p.add_argument("--fmi", choices=["2", "3"], default="2")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUES",
+                   help="swept or constant parameter (names as for run): start:stop:count, a comma "
+                        "list, or one value; repeatable")
+    p.add_argument("--duration", type=float, default=None, help="simulated time per run [s] (default: the scene's)")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    _add_dask(p)
+    p.add_argument("--out", default=None, help="output folder (default: out/sweep)")
+    p.add_argument("--no-plots", action="store_true", help="skip the heat maps")
+    p.set_defaults(func=_lazy("softarm_fmu.studies.sweep:cli_sweep"))
 
     p = sub.add_parser("analyze", help="stability and margins of the PD-stop and null-space loops")
     _add_params(p)

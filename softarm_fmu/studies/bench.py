@@ -334,7 +334,7 @@ def format_summary(s: dict[str, Any]) -> str:
 def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (), workers: int = 1,
               progress: bool = True, controllers: Sequence[str] = CONTROLLERS,
               duration: float | None = None, distribution: str = "paper",
-              reference: bool = False) -> list[dict[str, Any]]:
+              reference: bool = False, dask: Any = None) -> list[dict[str, Any]]:
     """Run every (seed, controller) pair; rows sorted by seed then controller.
 
     ``reference=True`` adds a :data:`REFERENCE` run per seed (MFI, obstacles
@@ -355,6 +355,10 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
         raise ParameterError(f"controllers {bad}: expected some of {[*CONTROLLERS, REFERENCE]}")
     ctrls = list(controllers) + ([REFERENCE] if reference and REFERENCE not in controllers else [])
     tasks = [(int(s), c, duration, distribution) for s in seeds for c in ctrls]
+    if dask is not None:  # the same run_one through dask.distributed (studies/executors.py)
+        from .executors import run_bench_tasks
+
+        return run_bench_tasks(tasks, ctrls, fmu, params, dask, progress, f"bench ({distribution})")
     rows: list[dict[str, Any]] = []
     bar = None
     if progress:
@@ -386,7 +390,7 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
 
 
 def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (), workers: int = 1,
-                 fmi: int = 2, distribution: str = "paper", progress: bool = True) -> dict[str, Any]:
+                 fmi: int = 2, distribution: str = "paper", progress: bool = True, dask: Any = None) -> dict[str, Any]:
     """Run seeds ``0..n-1`` (both controllers and the reference) and write the three files into ``out``.
 
     Returns the summary (also written as ``summary.json``).
@@ -400,7 +404,7 @@ def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (),
                      "scenario": environment_dict(e.scenario)})
     (out / "environments.json").write_text(json.dumps(envs, indent=1) + "\n")
     t0 = time.perf_counter()
-    rows = run_bench(seeds, fmu, params, workers, progress=progress, distribution=distribution, reference=True)
+    rows = run_bench(seeds, fmu, params, workers, progress=progress, distribution=distribution, reference=True, dask=dask)
     wall = time.perf_counter() - t0
     write_csv(rows, out / "runs.csv")
     summary = summarise(rows)
@@ -431,7 +435,10 @@ def cli_bench(args: argparse.Namespace) -> int:
     fmu = build_fmu(int(args.fmi))
     load_fmu(fmu).resolve_parameters(plant)  # and on a bad plant parameter
     out = Path(args.out) if getattr(args, "out", None) else Path("out") / "bench"
-    summary = bench_to_dir(n, out, fmu, params, workers, int(args.fmi), distribution)
+    from .executors import dask_options
+
+    summary = bench_to_dir(n, out, fmu, params, workers, int(args.fmi), distribution,
+                           dask=dask_options(args))  # --dask / --scheduler, else None
     print(f"environments: {distribution} distribution, seeds 0-{n - 1}")
     print(format_summary(summary))
     print(f"{3 * n} runs, {summary['steps_total']} steps in {summary['wall_time_s']:.1f} s "

@@ -1,0 +1,157 @@
+"""The Dask executor of :func:`softarm_fmu.studies.executors.run_tasks` (needs ``dask[distributed]``).
+
+Client side: :func:`run_dask` connects (a LocalCluster on the loopback interface, an
+existing scheduler, or a given client), registers an :class:`FMUPlugin` that carries
+the ``.fmu`` file's bytes, submits one task per run (``retries``), and collects the rows
+with ``as_completed``.  Worker side: the plugin writes the bytes to a temporary file of
+the worker process once (also on a worker started later, e.g. after one died); each
+task then runs :func:`softarm_fmu.studies.executors.call_task`, the code every executor
+runs, on that file.
+"""
+from __future__ import annotations
+
+import atexit
+import hashlib
+import os
+import shutil
+import tempfile
+import threading
+import uuid
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from distributed import Client, WorkerPlugin, as_completed
+
+from .executors import DaskOptions, ErrorRowFn, InitFn, TaskFn, _bar, _ensure_init, call_task
+
+__all__ = ["FMUPlugin", "run_dask", "worker_fmu_files"]
+
+#: Per worker process: FMU digest -> local path of its bytes written once.
+_FMU_FILES: dict[str, str] = {}
+_LOCK = threading.Lock()
+
+
+def _materialise(data: bytes, digest: str, name: str) -> str:
+    """Write ``data`` to a temporary file of this process once; its path."""
+    with _LOCK:
+        p = _FMU_FILES.get(digest)
+        if p is not None and os.path.exists(p):
+            return p
+        d = tempfile.mkdtemp(prefix=f"softarm-fmu-{digest[:12]}-")
+        atexit.register(shutil.rmtree, d, True)
+        path = os.path.join(d, name)
+        with open(path + ".part", "wb") as fh:
+            fh.write(data)
+        os.replace(path + ".part", path)
+        _FMU_FILES[digest] = path
+        return path
+
+
+class FMUPlugin(WorkerPlugin):
+    """Dask worker plugin carrying an FMU's bytes; writes them to a local file once per worker process."""
+
+    idempotent = True
+
+    def __init__(self, data: bytes, name: str) -> None:
+        self.data = bytes(data)
+        self.digest = hashlib.sha256(self.data).hexdigest()
+        self.fmu_name = Path(name).name
+        self.name = f"softarm-fmu-{self.digest[:16]}"
+
+    def setup(self, worker: Any = None) -> None:
+        _materialise(self.data, self.digest, self.fmu_name)
+
+    def teardown(self, worker: Any = None) -> None:
+        pass
+
+
+def _dask_call(fn: TaskFn, init: InitFn | None, error_row: ErrorRowFn, digest: str,
+               params: tuple, fmu_label: str, i: int, task: Any) -> tuple[int, dict]:
+    path = _FMU_FILES.get(digest)
+    if path is None or not os.path.exists(path):  # raise: the task is retried (elsewhere)
+        raise RuntimeError(f"FMU {digest[:12]} is not on this worker (its plugin did not run)")
+    _ensure_init(init, path, params)
+    row = call_task(fn, task, error_row)
+    if row.get("fmu") in (path, str(Path(path).resolve())):  # report the FMU the study was given, not the worker's copy
+        row["fmu"] = fmu_label
+    return i, row
+
+
+#: The scheduler's HTTP server (health, metrics; no dashboard) on a free loopback port.
+LOOPBACK_HTTP = {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
+
+
+def _local_cluster(opts: DaskOptions) -> Any:
+    import logging
+
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": int(opts.allowed_failures)}):
+        return LocalCluster(n_workers=int(opts.workers), threads_per_worker=1, processes=True,
+                            host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+                            scheduler_kwargs=LOOPBACK_HTTP)
+
+
+def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], init: InitFn | None,
+             error_row: ErrorRowFn, opts: DaskOptions, progress: bool = True, desc: str = "runs",
+             on_row: Callable[[int, dict], None] | None = None) -> list[dict]:
+    """Run every task on the cluster of ``opts``; the rows in task order (see the module docstring)."""
+    data = Path(fmu).read_bytes()
+    plugin = FMUPlugin(data, Path(fmu).name)
+    label = str(Path(fmu).resolve())
+    cluster = client = None
+    registered = False
+    own_client = opts.client is None
+    try:
+        if opts.client is not None:
+            client = opts.client
+        elif opts.scheduler is not None:
+            client = Client(opts.scheduler, timeout="30s")
+        else:
+            cluster = _local_cluster(opts)
+            client = Client(cluster)
+        client.register_plugin(plugin, name=plugin.name)
+        registered = True
+        run_id = uuid.uuid4().hex[:10]
+        futures = [client.submit(_dask_call, fn, init, error_row, plugin.digest, tuple(params), label, i, t,
+                                 key=f"softarm-run-{run_id}-{i}", retries=int(opts.retries), pure=False)
+                   for i, t in enumerate(tasks)]
+        index = {f.key: i for i, f in enumerate(futures)}
+        rows: list[dict | None] = [None] * len(tasks)
+        bar = _bar(progress, len(tasks), desc)
+        try:
+            for fut in as_completed(futures):
+                i = index[fut.key]
+                try:
+                    _, row = fut.result()
+                except Exception as exc:  # noqa: BLE001 - KilledWorker etc.: the run's row says so
+                    row = error_row(tasks[i], exc)
+                rows[i] = row
+                fut.release()
+                if on_row is not None:
+                    on_row(i, row)
+                if bar is not None:
+                    bar.update(1)
+        except BaseException:
+            client.cancel(futures)
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+        return rows  # type: ignore[return-value]
+    finally:
+        if registered and cluster is None:  # leave a shared cluster as it was
+            try:
+                client.unregister_worker_plugin(plugin.name)
+            except Exception:  # noqa: BLE001 - best effort: the files go when the workers end
+                pass
+        if client is not None and own_client:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def worker_fmu_files() -> dict[str, str]:
+    """This process's FMU copies (digest -> path); for tests and diagnostics (``client.run``)."""
+    return dict(_FMU_FILES)

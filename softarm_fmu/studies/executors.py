@@ -1,0 +1,232 @@
+"""Where a study's runs execute: in this process, a pool of spawned processes, or Dask.
+
+Every executor calls the same worker-side code, :func:`call_task`: a study hands it a
+*task function* ``fn(task) -> row`` (one run, e.g. one ``(seed, controller)`` pair of
+``softarm bench``, one scene of one ``softarm sweep`` cell), an *initialiser*
+``init(fmu_path, params)`` that loads the FMU once per worker process, and an
+*error row* ``error_row(task, exc) -> row``: a run that raises anything becomes a row
+with its error, never a lost study.
+
+``run_tasks(..., workers=1)`` runs serially, ``workers=K`` in a ``spawn`` pool of K
+processes, ``dask=DaskOptions(...)`` through ``dask.distributed``:
+
+* ``DaskOptions(workers=K)`` starts a ``LocalCluster`` on this machine (K worker
+  processes with one thread each, listening on the loopback interface only, no dashboard);
+* ``DaskOptions(scheduler="tcp://HOST:PORT")`` submits to an existing cluster (its workers
+  need the same ``softarm_fmu`` installed; nothing is assumed built there);
+* ``DaskOptions(client=c)`` uses an existing :class:`distributed.Client` (tests).
+
+The FMU travels as bytes: a worker plugin (:class:`~softarm_fmu.studies.dask_runner.FMUPlugin`) carries the ``.fmu``
+file's bytes and writes them to a worker-local temporary file once per worker process
+(also on a worker that joins or restarts later); the initialiser then loads that file.
+Results are collected as they finish (``as_completed``) with a tqdm bar and returned
+in task order.  A worker that dies has its running tasks rescheduled by the
+scheduler; a task that raises on the worker side outside the task function (e.g. its
+FMU is missing there) is retried ``retries`` times; a task the cluster gives up on
+(``KilledWorker``) becomes an error row.
+
+Dask is optional (``pip install 'softarm-fmu[dask]'``); without it only the serial and
+the multiprocessing executors exist and asking for Dask is a :class:`ParameterError`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+from ..errors import ParameterError
+
+__all__ = [
+    "DaskOptions",
+    "call_task",
+    "dask_available",
+    "error_message",
+    "require_dask",
+    "run_tasks",
+]
+
+TaskFn = Callable[[Any], dict]
+InitFn = Callable[[str, list], None]
+ErrorRowFn = Callable[[Any, BaseException], dict]
+
+
+def error_message(exc: BaseException) -> str:
+    """``"TypeName: message"`` of an exception (the ``error`` column of a row)."""
+    return f"{type(exc).__name__}: {exc}"
+
+
+def dask_available() -> bool:
+    """Whether ``dask.distributed`` can be imported."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def require_dask() -> None:
+    """Raise :class:`ParameterError` unless ``dask.distributed`` is installed."""
+    if not dask_available():
+        raise ParameterError("--dask/--scheduler need dask.distributed: pip install 'softarm-fmu[dask]'")
+
+
+@dataclass
+class DaskOptions:
+    """How to reach a Dask cluster (see the module docstring).
+
+    ``workers`` is the number of LocalCluster worker processes (ignored with
+    ``scheduler`` or ``client``); ``retries`` is passed to ``Client.submit``;
+    ``allowed_failures`` is how often a task may be running on a worker that dies
+    before the cluster gives up on it (the LocalCluster's scheduler only).
+    """
+
+    scheduler: str | None = None
+    workers: int = 2
+    retries: int = 3
+    allowed_failures: int = 5
+    client: Any = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.workers, int) or self.workers < 1:
+            raise ParameterError(f"workers = {self.workers!r}: expected an integer >= 1")
+        if not isinstance(self.retries, int) or self.retries < 0:
+            raise ParameterError(f"retries = {self.retries!r}: expected an integer >= 0")
+        if self.scheduler is not None and "://" not in str(self.scheduler):
+            raise ParameterError(f"--scheduler {self.scheduler!r}: expected an address like tcp://HOST:PORT")
+
+
+# --------------------------------------------------------------------------- worker side
+
+def _ensure_init(init: InitFn | None, path: str, params: Sequence[str]) -> None:
+    # called before every task: cheap (load_fmu caches the extracted FMU per process), and
+    # right even when several studies share one process (Dask workers as threads, tests)
+    if init is not None:
+        init(path, list(params))
+
+
+def call_task(fn: TaskFn, task: Any, error_row: ErrorRowFn) -> dict:
+    """Run one task in this (worker) process; a run that raises is its error row."""
+    try:
+        return fn(task)
+    except Exception as exc:  # noqa: BLE001 - a run that raises is a row with its error
+        return error_row(task, exc)
+
+
+def _pool_init(init: InitFn | None, path: str, params: list) -> None:
+    _ensure_init(init, path, params)
+
+
+def _pool_call(item: tuple) -> tuple[int, dict]:
+    fn, error_row, i, task = item
+    return i, call_task(fn, task, error_row)
+
+
+# --------------------------------------------------------------------------- client side
+
+
+def _bar(progress: bool, total: int, desc: str) -> Any:
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="run", desc=desc)
+
+
+def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequence[str] = (), *,
+              init: InitFn | None, error_row: ErrorRowFn, workers: int = 1,
+              dask: DaskOptions | None = None, progress: bool = True, desc: str = "runs",
+              on_row: Callable[[int, dict], None] | None = None) -> list[dict]:
+    """Run ``fn`` on every task and return the rows in task order.
+
+    Parameters
+    ----------
+    fn, init, error_row
+        Module-level functions (they are pickled by reference): the task function, the
+        per-process initialiser ``init(fmu_path, params)`` and the error row of a task.
+    fmu : path
+        The ``.fmu`` file (shipped as bytes to Dask workers).
+    params : sequence of str
+        Passed to ``init``.
+    workers : int
+        Without ``dask``: 1 serial, K > 1 a spawned pool of K processes.
+    dask : DaskOptions, optional
+        Run through ``dask.distributed`` instead.
+    on_row : callable, optional
+        Called as ``on_row(index, row)`` in this process as each row arrives.
+    """
+    tasks = list(tasks)
+    if not isinstance(workers, int) or workers < 1:
+        raise ParameterError(f"workers = {workers!r}: expected an integer >= 1")
+    if dask is not None:
+        require_dask()
+        from .dask_runner import run_dask
+
+        return run_dask(fn, tasks, fmu, params, init, error_row, dask, progress, desc, on_row)
+    rows: list[dict | None] = [None] * len(tasks)
+    bar = _bar(progress, len(tasks), desc)
+    try:
+        if workers == 1 or len(tasks) <= 1:
+            _ensure_init(init, str(fmu), params)
+            for i, t in enumerate(tasks):
+                rows[i] = call_task(fn, t, error_row)
+                if on_row is not None:
+                    on_row(i, rows[i])
+                if bar is not None:
+                    bar.update(1)
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")
+            items = [(fn, error_row, i, t) for i, t in enumerate(tasks)]
+            with ctx.Pool(workers, initializer=_pool_init, initargs=(init, str(fmu), list(params))) as pool:
+                for i, row in pool.imap_unordered(_pool_call, items, chunksize=1):
+                    rows[i] = row
+                    if on_row is not None:
+                        on_row(i, row)
+                    if bar is not None:
+                        bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return rows  # type: ignore[return-value]
+
+
+# --------------------------------------------------------------------------- bench glue
+
+
+def bench_error_row(task: Sequence[Any], exc: BaseException) -> dict:
+    """The row of a ``softarm bench`` task ``(seed, controller[, duration[, distribution, ...]])`` that raised."""
+    t = list(task) + [None] * 2
+    try:
+        seed: Any = int(t[0])
+    except (TypeError, ValueError):
+        seed = t[0]
+    row = {"seed": seed, "distribution": str(t[3]) if t[3] is not None else "paper", "controller": str(t[1])}
+    if len(task) > 4:
+        row["avoidance"] = str(task[4])
+    row.update(error=error_message(exc), success=False, reached_all=False, failure="error")
+    return row
+
+
+def run_bench_tasks(tasks: Sequence[Any], ctrls: Sequence[str], fmu: str | Path, params: Sequence[str],
+                    dask: DaskOptions, progress: bool = True, desc: str = "bench") -> list[dict]:
+    """``run_bench(..., dask=...)``: :func:`softarm_fmu.studies.bench.run_one` on every task through Dask.
+
+    Rows sorted as the serial bench sorts them (seed, then the controllers' order).
+    """
+    from . import bench
+
+    rows = run_tasks(bench.run_one, tasks, fmu, params, init=bench._init_worker, error_row=bench_error_row,
+                     dask=dask, progress=progress, desc=desc)
+    order = {c: i for i, c in enumerate(ctrls)}
+    rows.sort(key=lambda r: (r["seed"] if isinstance(r["seed"], int) else -1, order.get(r["controller"], 99)))
+    return rows
+
+
+def dask_options(args: Any) -> DaskOptions | None:
+    """The :class:`DaskOptions` of a command line's ``--dask``/``--scheduler``/``--workers``, else ``None``."""
+    scheduler = getattr(args, "scheduler", None)
+    if not getattr(args, "dask", False) and not scheduler:
+        return None
+    require_dask()
+    return DaskOptions(scheduler=scheduler or None, workers=int(getattr(args, "workers", 2) or 2))
