@@ -233,3 +233,17 @@ def test_q_cmd_is_q0_before_the_first_step(nav_paths):
         assert inst.get_float64("q_cmd").tolist() == list(q0)
     finally:
         inst.free()
+
+
+# --------------------------------------------------------------------------- external tools
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_validation_tools_accept_softarmnav(fmi, nav_paths):
+    """fmpy validate and fmutool -check pass; libcosimpy loads and steps the FMI 2.0 FMU (3.0: N/A)."""
+    from softarm_fmu.fmu.validate import validate
+
+    verdicts = {v.tool: v for v in validate([nav_paths[fmi]])}
+    assert verdicts["fmpy validate"].status == "PASS", verdicts["fmpy validate"].detail
+    assert verdicts["fmutool -check"].status == "PASS", verdicts["fmutool -check"].detail
+    assert verdicts["libcosimpy"].status == ("PASS" if fmi == 2 else "N/A"), verdicts["libcosimpy"].detail
+    if fmi == 2:
+        assert "q_cmd = " in verdicts["libcosimpy"].detail
