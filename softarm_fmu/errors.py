@@ -16,6 +16,7 @@ __all__ = [
     "VariableError",
     "ScenarioError",
     "ParameterError",
+    "OutputError",
     "FMUError",
     "ValidationError",
     "RunIncomplete",
@@ -44,6 +45,13 @@ class ScenarioError(SoftArmError, ValueError):
 
 class ParameterError(SoftArmError, ValueError):
     """A controller or plant parameter is unknown or has a bad value."""
+
+
+class OutputError(SoftArmError, OSError):
+    """An output folder (``--out``) cannot be used: a file, under a file, not writable, foreign files."""
+
+    def __str__(self) -> str:  # OSError would format (errno, strerror) pairs
+        return str(self.args[0]) if self.args else ""
 
 
 class ValidationError(SoftArmError, ValueError):
