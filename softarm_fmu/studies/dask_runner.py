@@ -89,7 +89,7 @@ def _local_cluster(opts: DaskOptions) -> Any:
 
     with dask.config.set({"distributed.scheduler.allowed-failures": int(opts.allowed_failures)}):
         return LocalCluster(n_workers=int(opts.workers), threads_per_worker=1, processes=True,
-                            host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+                            host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL,
                             scheduler_kwargs=LOOPBACK_HTTP)
 
 
