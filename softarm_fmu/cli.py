@@ -57,7 +57,8 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_lazy("softarm_fmu.fmu.validate:cli_validate"))
 
     p = sub.add_parser("run", help="co-simulate a navigation scenario with the plant FMU")
-    p.add_argument("scenario", help="built-in scenario name (fig5, fig6, fig7) or a TOML path")
+    p.add_argument("scenario", help="built-in scenario name (fig5, fig6, fig7), a TOML path or an SSP archive "
+                                    "(FILE.ssp: run as the archive says)")
     p.add_argument("--controller", choices=["mfi", "efp"], default="mfi")
     p.add_argument("--fmi", choices=["2", "3"], default="2")
     _add_params(p)
@@ -104,6 +105,18 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output folder (default: out/analysis)")
     p.add_argument("--quick", action="store_true", help="coarser maps and bisection (for tests)")
     p.set_defaults(func=_lazy("softarm_fmu.analysis.cli:cli_analyze"))
+
+    for verb, what, ext, func in (("export-ssp", "an SSP 1.0 archive", ".ssp", "ssp:cli_export_ssp"),
+                                  ("export-container", "one container FMU (fmu-manipulation-toolbox)", ".fmu",
+                                   "container:cli_export_container")):
+        p = sub.add_parser(verb, help=f"the scenario's closed loop (SoftArmNav + SoftArm) as {what}")
+        p.add_argument("scenario", help="built-in scenario name (fig5, fig6, fig7) or a TOML path")
+        p.add_argument("--fmi", choices=["2", "3"], default="2")
+        p.add_argument("--controller", choices=["mfi", "efp"], default="mfi")
+        _add_params(p)
+        p.add_argument("--ideal", action="store_true", help="ideal actuators (all tau = 0)")
+        p.add_argument("--out", required=True, help=f"the {ext} file to write")
+        p.set_defaults(func=_lazy(f"softarm_fmu.sim.{func}"))
     return ap
 
 

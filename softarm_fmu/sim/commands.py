@@ -61,6 +61,10 @@ def _default_out(*parts: str) -> Path:
 
 def cli_run(args: argparse.Namespace) -> int:
     """``softarm run SCENARIO``: co-simulate, write the results, print the metrics."""
+    if str(args.scenario).endswith(".ssp"):  # an SSP archive: softarm_fmu.sim.ssp
+        from .ssp import cli_run_ssp
+
+        return cli_run_ssp(args)
     sc = _load_scenario(args.scenario)
     fmu = getattr(args, "fmu", None)
     if fmu is not None and not Path(fmu).is_file() and not Path(fmu).is_dir():

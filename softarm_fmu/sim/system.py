@@ -59,7 +59,7 @@ from ..telemetry import Channel
 from .cosim import MAX_RECORD_BYTES, PLANT_PARAMETERS, RECORDED, ControllerLike, CosimResult, Recording
 
 __all__ = ["SystemDefinitionError", "StartValueError", "FMUComponent", "PythonComponent", "Connection",
-           "connect", "System", "simulate_system", "closed_loop", "ALGORITHMS"]
+           "connect", "System", "simulate_system", "closed_loop", "nav_loop", "plant_values", "ALGORITHMS"]
 
 #: Co-simulation algorithms (SSP 1.0 leaves the master algorithm to the tool).
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -737,18 +737,21 @@ def _loop(system: System, order: Sequence[Any], primary: _FMURun, monitor: Any, 
                 continue
             run, idx, shp = monitor.sources[n]
             plan.append((ch[n], run, idx, shp))
+    after: list[tuple[np.ndarray, Any, Any, tuple[int, ...]]] = []  # the monitor's, sampled after its step
     for c in system.components:
         if isinstance(c, FMUComponent):
             r = next(x for x in order if x.name == c.name)
             for chn, var in c.record.items():
                 port = resolve_port(r.f, var, chn)
-                plan.append((ch[chn], r, _index(r.offsets[port.var.name] + np.asarray(port.flat)), ch[chn].shape[1:]))
+                (after if r is monitor else plan).append(
+                    (ch[chn], r, _index(r.offsets[port.var.name] + np.asarray(port.flat)), ch[chn].shape[1:]))
     T = rec.t
     QC = ch["q_cmd"]
     qcmd_off = primary.in_offsets.get("q_cmd")
-    tele_bufs = [ch[n] for n in monitor.ctrl.telemetry] if isinstance(monitor, _PyRun) else []
+    tele_bufs: list[Any] = [ch[n] for n in monitor.ctrl.telemetry] if isinstance(monitor, _PyRun) else []
     tele_values = monitor.ctrl.telemetry_values if isinstance(monitor, _PyRun) else None
     done_fn = _done_reader(monitor)
+    has_tele = bool(tele_bufs or after)  # the monitor FMU's channels are recorded with the telemetry
     hold_steps = int(round(hold_s / dt))
     gs = system.algorithm == "gauss-seidel"
     stop_when_done = system.stop_when_done
@@ -761,9 +764,13 @@ def _loop(system: System, order: Sequence[Any], primary: _FMURun, monitor: Any, 
         rec.n = k + 1
 
     def record_telemetry(k: int) -> None:
-        for buf, v in zip(tele_bufs, tele_values()):  # type: ignore[misc]
-            if v is not None:
-                buf[k] = v
+        if tele_values is not None:
+            for buf, v in zip(tele_bufs, tele_values()):
+                if v is not None:
+                    buf[k] = v
+        for buf, run, idx, shp in after:
+            v = run.cache[idx]
+            buf[k] = v.reshape(shp) if shp else v[0]
 
     sample(0, 0.0)
     if isinstance(monitor, _PyRun):
@@ -781,7 +788,7 @@ def _loop(system: System, order: Sequence[Any], primary: _FMURun, monitor: Any, 
                     QC[k] = primary.writer.values[qcmd_off:qcmd_off + 6]
                 r.step(t, dt)
                 r.push()
-                if r is monitor and tele_bufs:
+                if r is monitor and has_tele:
                     record_telemetry(k)
         else:
             for r in order:
@@ -792,7 +799,7 @@ def _loop(system: System, order: Sequence[Any], primary: _FMURun, monitor: Any, 
                 r.step(t, dt)
             for r in order:
                 r.push()
-            if tele_bufs:
+            if has_tele:
                 record_telemetry(k)
         result.steps = k + 1
         if bar is not None and (k & 63) == 63:
@@ -803,7 +810,7 @@ def _loop(system: System, order: Sequence[Any], primary: _FMURun, monitor: Any, 
             n_steps = k + 1
             break
     sample(n_steps, n_steps * dt)
-    if tele_bufs:
+    if has_tele:
         record_telemetry(n_steps)
     if bar is not None:
         bar.update(n_steps - bar.n)
@@ -887,6 +894,55 @@ def closed_loop(scenario: Any, controller: str = "mfi", fmi: int | str = 2,
 def controller_inputs(factory: Callable[[PlantInfo], Any], f: FMUFile,
                       plant_params: Mapping[str, Any] | None = None) -> tuple[str, ...]:
     """The ``inputs`` a controller from ``factory`` declares, built with the FMU's start parameters."""
+    return tuple(factory(plant_values(f, plant_params)).inputs)
+
+
+def nav_loop(scenario: Any, controller: str = "mfi", fmi: int | str = 2,
+             params: Sequence[str] | Mapping[str, Any] | None = None, ideal: bool = False,
+             fmu: str | Path | FMUFile | None = None, nav_fmu: str | Path | FMUFile | None = None, *,
+             algorithm: str = "gauss-seidel", stop_when_done: bool = True) -> tuple[System, Any, Any]:
+    """The scenario's closed loop of two FMUs: ``controller`` (SoftArmNav) then ``plant`` (SoftArm).
+
+    The controller's parameters are :func:`softarm_fmu.sim.pair.nav_parameters` of the
+    scenario, the gains (``params``) and the plant's values (its start values with the
+    ``plant.`` overrides); more goals or obstacles than SoftArmNav holds is a
+    :class:`~softarm_fmu.errors.ParameterError` naming the count and the capacity.
+    """
+    from ..controller.gains import gains_from_overrides
+    from .pair import PLANT_OUTPUTS, nav_parameters
+    from .params import parse_params
+    from .run import _fmu_file, _load_scenario
+
+    sc = _load_scenario(scenario)
+    gain_over, plant = parse_params(params)
+    gains = gains_from_overrides(gain_over)
+    f = _fmu_file(fmu, fmi)
+    if nav_fmu is None:
+        from ..fmu.nav_build import build_nav_fmu
+
+        nav_fmu = build_nav_fmu(int(fmi))
+    nf = nav_fmu if isinstance(nav_fmu, FMUFile) else load_fmu(nav_fmu)
+    plant_params: dict[str, Any] = {}
+    if ideal:
+        plant_params["tau"] = 0.0
+    plant_params.update(plant)
+    q0 = [float(x) for x in np.asarray(sc.q_start, dtype=float).reshape(-1)]
+    info = plant_values(f, plant_params)
+    nav = nav_parameters(gains, info, sc.goals, sc.obstacles, q0, kind=controller)
+    comps = [
+        FMUComponent("controller", nf, parameters=nav, done="done", goal_times="goal_time", n_goals="n_goals",
+                     record={"xdot": "xdot", "r_o": "r_o"}),
+        FMUComponent("plant", f, parameters=plant_params, starts={"q": q0, "q_cmd": q0}, setpoints={"q": "q_cmd"}),
+    ]
+    conns = [connect("controller.q_cmd", "plant.q_cmd")] + [connect(f"plant.{n}", f"controller.{n}")
+                                                             for n in PLANT_OUTPUTS]
+    system = System(f"{sc.name}-{controller}", comps, conns, float(gains.dt), float(sc.duration),
+                    algorithm=algorithm, stop_when_done=stop_when_done)
+    return system, sc, gains
+
+
+def plant_values(f: FMUFile, plant_params: Mapping[str, Any] | None = None) -> PlantInfo:
+    """The plant's :class:`PlantInfo` from its start values and ``plant_params`` (no instance)."""
     vals: dict[str, Any] = {}
     over = f.resolve_parameters(dict(plant_params or {}))
     for n in PLANT_PARAMETERS:
@@ -895,4 +951,4 @@ def controller_inputs(factory: Callable[[PlantInfo], Any], f: FMUFile,
         if v is None:
             raise SystemDefinitionError(f"{f.path.name!r}: parameter {n!r} has no start value")
         vals[n] = float(v[0]) if not ref.shape else np.asarray(v, dtype=float).reshape(ref.shape)
-    return tuple(factory(PlantInfo(**vals)).inputs)
+    return PlantInfo(**vals)
