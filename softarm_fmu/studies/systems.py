@@ -1,0 +1,121 @@
+"""The closed loop through every engine: agreement with the Python closed loop (docs/systems.md).
+
+``python -m softarm_fmu.studies.systems --out docs/systems.md`` runs fig5, fig6 and fig7
+(MFI, default actuators, FMI 2.0) through
+
+* the existing master with the Python controller (the reference, :func:`sim.run.execute`);
+* the system master with the Python controller (:func:`sim.system.closed_loop`);
+* the system master running the SSP archive (SoftArmNav + SoftArm, ``softarm run FILE.ssp``);
+* the container FMU (``softarm export-container``) stepped by fmpy;
+* libcosim running the SSP archive (``CosimExecution.from_ssp_file``);
+* the system master running the same archive with the Jacobi algorithm (libcosim's),
+
+and tabulates the step at which each goal is reached and the largest tip deviation from the
+reference over the reference's samples.  ``tests/test_systems_report.py`` fails when the
+committed table is no longer what this gives.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import tempfile
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = ["engine_rows", "engines_table", "COMMAND"]
+
+COMMAND = "python -m softarm_fmu.studies.systems --out docs/systems.md"
+SCENARIOS = ("fig5", "fig6", "fig7")
+
+
+def _steps(times: Sequence[float | None] | None, dt: float) -> list[int | None]:
+    return [None if t is None else int(round(t / dt)) for t in (times or [])]
+
+
+def _dev(x: np.ndarray, ref: np.ndarray) -> float:
+    n = min(len(x), len(ref))
+    d = np.abs(np.asarray(x)[1:n] - np.asarray(ref)[1:n])
+    return float(np.max(d))
+
+
+def engine_rows(scenario: str, workdir: Path) -> list[dict[str, Any]]:
+    """One row per engine for ``scenario`` (MFI, FMI 2.0)."""
+    from ..sim.container import build_container, run_container
+    from ..sim.run import execute
+    from ..sim.ssp import read_ssp, run_libcosim, run_ssp, write_ssp
+    from ..sim.system import closed_loop, nav_loop, simulate_system
+
+    ref = execute(scenario, "mfi", fmi=2).result
+    dt = ref.dt
+    rows = [{"engine": "existing master + Python controller (reference)", "algorithm": "Gauss-Seidel",
+             "goals": _steps(ref.goals_reached_at, dt), "dev": 0.0}]
+    s, _, _ = closed_loop(scenario, "mfi", 2)
+    r = simulate_system(s)
+    rows.append({"engine": "system master + Python controller", "algorithm": "Gauss-Seidel",
+                 "goals": _steps(r.goals_reached_at, dt), "dev": _dev(r.rec.x_tip, ref.rec.x_tip)})
+    system, sc, _ = nav_loop(scenario, "mfi", 2)
+    ssp = write_ssp(system, sc, workdir / f"{scenario}.ssp")
+    o = run_ssp(ssp)
+    rows.append({"engine": "system master + SoftArmNav (`softarm run FILE.ssp`)", "algorithm": "Gauss-Seidel",
+                 "goals": _steps(o.result.goals_reached_at, dt), "dev": _dev(o.result.rec.x_tip, ref.rec.x_tip)})
+    cont = build_container(system, workdir / f"{scenario}-container.fmu")
+    c = run_container(cont, float(sc.duration), dt)
+    ng = len(sc.goals)
+    rows.append({"engine": "container FMU in fmpy (`softarm export-container`)", "algorithm": "sequential",
+                 "goals": _steps([t if t >= 0 else None for t in c["goal_time"][:ng]], dt),
+                 "dev": _dev(c["x_tip"], ref.rec.x_tip)})
+    lc = run_libcosim(ssp)
+    rows.append({"engine": "libcosim `from_ssp_file`", "algorithm": "fixed step (Jacobi)",
+                 "goals": _steps(lc["goals_reached_at"], dt), "dev": _dev(lc["x_tip"], ref.rec.x_tip)})
+    sj = read_ssp(ssp)
+    rj = simulate_system(dataclasses.replace(sj.system, algorithm="jacobi", stop_when_done=False))
+    rows.append({"engine": "system master, same SSP, Jacobi", "algorithm": "Jacobi",
+                 "goals": _steps(rj.goals_reached_at, dt), "dev": _dev(rj.rec.x_tip, ref.rec.x_tip),
+                 "vs_libcosim": _dev(lc["x_tip"], rj.rec.x_tip)})
+    for row in rows:
+        row["scenario"] = scenario
+        row["same"] = row["goals"] == rows[0]["goals"]
+    return rows
+
+
+def _fmt_dev(x: float) -> str:
+    return "0" if x == 0.0 else f"{x:.1e}"
+
+
+def engines_table(scenarios: Sequence[str] = SCENARIOS) -> str:
+    """The markdown table of every scenario and engine."""
+    lines = ["| scenario | engine | algorithm | goals reached at step | same steps | max \\|Δx_tip\\| [m] |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    notes = []
+    with tempfile.TemporaryDirectory(prefix="softarm-engines-") as tmp:
+        for scn in scenarios:
+            for r in engine_rows(scn, Path(tmp)):
+                g = ", ".join("—" if x is None else str(x) for x in r["goals"])
+                lines.append(f"| {scn} | {r['engine']} | {r['algorithm']} | {g} | {'yes' if r['same'] else 'no'} | "
+                             f"{_fmt_dev(r['dev'])} |")
+                if "vs_libcosim" in r:
+                    notes.append(f"{scn}: libcosim vs the system master's Jacobi run: max |Δx_tip| = "
+                                 f"{_fmt_dev(r['vs_libcosim'])} m")
+    return "\n".join(lines) + "\n\n" + "\n".join(f"* {n}" for n in notes) + "\n"
+
+
+BEGIN, END = "<!-- engines:begin -->", "<!-- engines:end -->"
+
+
+def update(path: Path) -> None:
+    text = path.read_text() if path.is_file() else f"{BEGIN}\n{END}\n"
+    a, b = text.index(BEGIN) + len(BEGIN), text.index(END)
+    path.write_text(text[:a] + "\n" + engines_table() + text[b:])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="docs/systems.md")
+    update(Path(ap.parse_args(argv).out))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
