@@ -3,8 +3,13 @@
 ``tests/data/tip_mode_trajectories.npz`` holds the tip path and every set-point
 sent of fig5, fig6 and fig7 (MFI and EFP, default and ideal actuators, FMI 2.0)
 recorded at the commit before body avoidance existed (its short hash is stored
-in the file as ``commit``).  The same runs in tip mode must reproduce them
-exactly (``assert_array_equal``: not a tolerance).
+in the file as ``commit``).  The same runs in tip mode must reproduce them to
+1e-12 m / 1e-12 of a set-point: the controller's arithmetic in tip mode is the
+same operation for operation, but the plant's last bits may move with the C
+model (d174a58 replaced hypot in the curvature norm: differences of 3e-18 m in
+the tip path, the same for the controller of the recording's commit), and any
+change of the controller's tip-mode behaviour shows as millimetres within a step
+or two near an obstacle.
 """
 from __future__ import annotations
 
@@ -42,8 +47,10 @@ def test_tip_mode_reproduces_the_recorded_trajectories(fmu_paths, golden, scenar
 
     o = execute(sc, kind, fmu=fmu_paths[2], ideal=(act == "ideal"), make_controller=make)
     key = f"{scenario}_{kind}_{act}"
-    np.testing.assert_array_equal(o.result.rec.x_tip, golden[key + "_x_tip"])
-    np.testing.assert_array_equal(o.result.rec.q_cmd, golden[key + "_q_cmd"])
+    assert o.result.rec.x_tip.shape == golden[key + "_x_tip"].shape
+    np.testing.assert_allclose(o.result.rec.x_tip, golden[key + "_x_tip"], rtol=0, atol=1e-12)
+    ref = golden[key + "_q_cmd"]
+    np.testing.assert_allclose(o.result.rec.q_cmd, ref, rtol=1e-12, atol=1e-12)
 
 
 def test_the_recording_is_from_before_body_mode(golden) -> None:

@@ -34,8 +34,9 @@ Jacobian at a closest point between samples (:func:`jacobian_at`)
     bending columns are ``sigma^2 l^2 / 2`` times a constant and the length
     and base columns linear -- and otherwise has an error of order
     ``h^3 |d^3 J / d sigma^3|``, ``h = 1/(N - 1)``: measured against the exact
-    Jacobian (``tests/test_body_avoidance.py``) below ``1e-3`` of ``|J|`` for
-    ``kappa l`` up to 2 rad with ``N = 11``.  Why the Jacobian at fixed
+    Jacobian (complex step of the reference backbone, ``tests/test_body_avoidance.py``)
+    below ``1.4e-3`` of each column's largest entry for ``kappa l`` up to 1.5 rad and
+    ``2.2e-3`` at ``kappa l = 3`` rad, with ``N = 11``; exact (``1e-9``) for a straight arm.  Why the Jacobian at fixed
     ``sigma*`` is the right one: at the closest point ``d dist / d s = 0`` (or
     ``s*`` sits on an end), so the rate of change of the distance is
     ``n . (d p / d q) qdot`` at fixed ``s*`` (envelope theorem).
@@ -53,9 +54,13 @@ Acting (:func:`null_space_correction`)
 
         ``w = N_s A_s^T (A_s N_s A_s^T + mu^2 I)^-1 e``,   ``J dq = 0``,
 
-    and is then scaled by the largest ``alpha in [0, 1]`` that keeps every
-    set-point as far inside its range as the tip-mode step leaves it
-    (:func:`limit_scale`).  Hence, step for step from the same state, body mode
+    and is then kept within the actuator limits (:func:`guarded_correction`): an
+    actuator whose set-point the correction would push beyond the target band
+    (the range shrunk by 5 % at each end) is taken out of it (its scale set to 0,
+    so the correction leaves it alone and still lies in the null space of the
+    tip task -- saturation in the null space), and what remains is scaled by the
+    largest ``alpha in [0, 1]`` that keeps every set-point as far inside its
+    range as the tip-mode step leaves it (:func:`limit_scale`).  Hence, step for step from the same state, body mode
     commands the same tip velocity as the paper's mode and never moves a
     set-point out of (or further out of) the target band where the tip-mode
     step would not.
@@ -80,6 +85,7 @@ __all__ = [
     "jacobian_at",
     "null_space_correction",
     "limit_scale",
+    "guarded_correction",
     "MU2",
     "GOLDEN_TOL",
     "TIP_END",
@@ -353,3 +359,47 @@ def null_space_correction(J: ArrayLike, s: ArrayLike, A: ArrayLike, e: ArrayLike
     G[np.diag_indices_from(G)] += mu2
     w = B.T @ np.linalg.solve(G, np.asarray(e, dtype=float))
     return S * w
+
+
+def guarded_correction(J: ArrayLike, s: ArrayLike, A: ArrayLike, e: ArrayLike, q_cmd: Sequence[float],
+                       qdot0: Sequence[float], dt: float, lo: Sequence[float], hi: Sequence[float],
+                       mu2: float = MU2, passes: int = 3) -> tuple[NDArray[np.float64] | None, float, int]:
+    """:func:`null_space_correction` that leaves actuators at their band alone, then :func:`limit_scale`.
+
+    Each pass computes the correction with the scales of the blocked
+    actuators set to 0 and blocks every further actuator it would push
+    beyond ``[lo, hi]`` (set-point ``q_cmd + (qdot0 + dq) dt``); after
+    ``passes`` passes (or when nothing new is blocked) the correction is
+    scaled by :func:`limit_scale`.
+
+    Returns
+    -------
+    (dq, alpha, blocked)
+        The correction already scaled (``None`` if none is possible: the tip
+        task is near singular or the blocked actuators leave ``J`` rank
+        deficient), the scale ``alpha`` applied and the bit mask of the
+        blocked actuators.
+    """
+    sc = np.array(s, dtype=float)
+    blocked = 0
+    dq = None
+    for _ in range(passes):
+        dq = null_space_correction(J, sc, A, e, mu2)
+        if dq is None:
+            return None, 0.0, blocked
+        new = 0
+        for j in range(6):
+            if blocked >> j & 1:
+                continue
+            u = q_cmd[j] + (qdot0[j] + dq[j]) * dt
+            if (dq[j] > 0.0 and u > hi[j]) or (dq[j] < 0.0 and u < lo[j]):
+                new |= 1 << j
+        if not new:
+            break
+        blocked |= new
+        for j in range(6):
+            if new >> j & 1:
+                sc[j] = 0.0
+    assert dq is not None
+    alpha = limit_scale(q_cmd, qdot0, dq, dt, lo, hi)
+    return alpha * dq, alpha, blocked

@@ -16,8 +16,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .avoidance import EFP_CAP, efp_force, mfi_turn
-from .body import TIP_END, BodyReading, BodySensor, jacobian_at, limit_scale, null_space_correction
-from ..errors import ParameterError
+from .body import TIP_END, BodyReading, BodySensor, guarded_correction, jacobian_at
+from ..errors import ParameterError, ScenarioError
 from .gains import Gains
 from .navigation import go_to_goal_force
 from .redundancy import TargetState, resolve, target_bounds, targets
@@ -33,6 +33,8 @@ REACHED_SPEED_FRACTION = 0.2
 #: width at each end (anti-windup for unreachable requests; a set-point
 #: outside the range itself stays visible to the master as saturation).
 WINDUP_MARGIN = 0.1
+#: Body mode: body readings at this length fraction or above also act on the tip's velocity.
+DISTAL = 0.5
 #: Avoidance modes: the paper's (tip only) and the whole body (docs/body_avoidance.md).
 AVOIDANCE_MODES: tuple[str, ...] = ("tip", "body")
 #: Plant outputs :meth:`Controller.step` reads, in its argument order, per avoidance mode.
@@ -45,6 +47,12 @@ TELEMETRY: dict[str, Channel] = {
     "xdot": Channel((3,)),                        # commanded tip velocity [m/s]
     "goal_index": Channel((), -1, "int64"),       # current goal (-1 before the first step)
     "r_o": Channel((3,)),                         # sensed tip-to-obstacle vector (NaN: nothing in range)
+}
+#: Body mode adds the body point that avoided in the step (the nearest acting reading).
+TELEMETRY_BODY: dict[str, Channel] = {
+    **TELEMETRY,
+    "body_point": Channel((3,)),                  # arc point of the nearest acting body reading (NaN: none)
+    "body_s": Channel(()),                        # its arc length [m] (NaN: none)
 }
 
 
@@ -190,7 +198,7 @@ class Controller:
         #: Plant outputs passed to :meth:`step`, in order (what the master reads for it).
         self.inputs: tuple[str, ...] = STEP_INPUTS[avoidance]
         #: Declared telemetry channels (see :meth:`telemetry_values`).
-        self.telemetry: dict[str, Channel] = TELEMETRY
+        self.telemetry: dict[str, Channel] = TELEMETRY_BODY if avoidance == "body" else TELEMETRY
         if avoidance == "body" and body_sensor is None:
             body_sensor = BodySensor(sensor.obstacles, sensor.r_l)
         self.body_sensor = body_sensor
@@ -252,6 +260,10 @@ class Controller:
 
     def telemetry_values(self) -> tuple[Any, ...]:
         """Telemetry after the last step, in the order of :data:`TELEMETRY` (``None``: nothing sensed)."""
+        if self.avoidance == "body":
+            b = self._body_active[0] if self._body_active else None
+            return (self._xdot, self.goal_index, self._r_o, None if b is None else b.point,
+                    None if b is None else b.s)
         return (self._xdot, self.goal_index, self._r_o)
 
     @property
@@ -361,6 +373,15 @@ class Controller:
         xd[2] += F[2] * dt
         r_o = self.sensor.sense_xyz(xt[0], xt[1], xt[2])
         self._r_o = r_o
+        readings: list[BodyReading] = []
+        if self.avoidance == "body":
+            if phi is None or length is None or J_body is None:
+                raise ParameterError("body avoidance needs the plant's phi, length and J_body at every step")
+            assert self.body_sensor is not None
+            readings = self.body_sensor.sense(ql[0], ql[1], float(kappa), float(phi), float(length))
+            if self._k == 0:
+                self._check_start(readings)
+            self._distal_field(readings, float(length), xd, r_g)
         if r_o is not None:
             if self.kind == "mfi":
                 # F_o dt = mfi_turn(xdot + F_tg dt) - (xdot + F_tg dt)
@@ -376,9 +397,7 @@ class Controller:
         lam = g.lambda_
         qdot = resolve(Jl, self._s2, xd, self._z, lam)
         if self.avoidance == "body":
-            if phi is None or length is None or J_body is None:
-                raise ParameterError("body avoidance needs the plant's phi, length and J_body at every step")
-            qdot = self._body_step(ql, float(kappa), float(phi), float(length), J_body, Jl, qdot, r_g)
+            qdot = self._body_step(readings, float(length), J_body, Jl, qdot, r_g)
         self._qdot = qdot
 
         # (5) null-space targets
@@ -399,15 +418,54 @@ class Controller:
         self._k += 1
         return np.array(qc)
 
-    def _body_step(self, ql: list[float], kappa: float, phi: float, length: float, J_body: ArrayLike,
+    def _check_start(self, readings: list[BodyReading]) -> None:
+        """The start body must not touch an obstacle (its tube of radius ``r`` clear)."""
+        r = float(self.plant.r)
+        for rd in readings:
+            d = rd.distance
+            ob = self.body_sensor.obstacles[rd.index] if self.body_sensor is not None else None
+            # r_o points into the material; inside a solid the centre line is past the surface
+            solid_inside = ob is not None and hasattr(ob, "signed_distance") and \
+                float(ob.signed_distance(np.asarray(rd.point))) < 0.0
+            if solid_inside or d < r:
+                raise ScenarioError(
+                    f"the start body touches obstacle {rd.index} ({type(ob).__name__.lower()} centred at "
+                    f"{np.round(np.asarray(ob.center), 4).tolist()}): the arm's tube (radius {r} m) is "
+                    f"{d - r if not solid_inside else -(d + r):.4g} m from it at arc length {rd.s:.4g} m")
+
+    def _distal_field(self, readings: list[BodyReading], length: float, xd: list[float],
+                      r_g: tuple[float, float, float]) -> None:
+        """Step 2b (body mode): readings on the distal segment also act on the tip's velocity.
+
+        A reading at length fraction ``sigma >= DISTAL`` acts on ``xdot`` with
+        the tip's field weighted by ``w = (sigma - DISTAL) / (1 - DISTAL)``
+        (MFI: ``c w``; EFP: ``w F_e``): near the tip the null space cannot move
+        a body point apart from the tip, so the tip's path must.
+        """
+        if not readings or DISTAL >= 1.0:
+            return
+        g = self.gains
+        dt = g.dt
+        for rd in readings:
+            sig = rd.s / length if length > 0 else 0.0
+            if sig < DISTAL or sig >= 1.0 - TIP_END:
+                continue
+            w = (sig - DISTAL) / (1.0 - DISTAL)
+            if self.kind == "mfi":
+                xd[0], xd[1], xd[2] = mfi_turn(rd.r_o, xd, r_g, w * g.c, g.r_l, dt, radius=self.clearance_radius)
+            else:
+                Fa = efp_force(rd.r_o, g.c_e, g.r_l, self._efp_cap, radius=self.clearance_radius)
+                xd[0] += w * Fa[0] * dt
+                xd[1] += w * Fa[1] * dt
+                xd[2] += w * Fa[2] * dt
+
+    def _body_step(self, readings: list[BodyReading], length: float, J_body: ArrayLike,
                    Jl: Any, qdot0: list[float], r_g: tuple[float, float, float]) -> list[float]:
         """Step 4b (body mode): the body readings' null-space correction of ``qdot0``."""
         g = self.gains
         dt = g.dt
         self._body_active = []
         self._body_alpha = 1.0
-        assert self.body_sensor is not None
-        readings = self.body_sensor.sense(ql[0], ql[1], kappa, phi, length)
         if not readings:
             return qdot0
         s_max = (1.0 - TIP_END) * length
@@ -430,11 +488,11 @@ class Controller:
             used.append(rd)
         if not rows:
             return qdot0
-        delta = null_space_correction(np.asarray(Jl, dtype=float), self._span, np.vstack(rows),
-                                      np.concatenate(errs))
+        delta, alpha, _ = guarded_correction(np.asarray(Jl, dtype=float), self._span, np.vstack(rows),
+                                             np.concatenate(errs), self._q_cmd, qdot0, dt,
+                                             self._t_lo, self._t_hi)
         if delta is None:
             return qdot0
-        alpha = limit_scale(self._q_cmd, qdot0, delta, dt, self._t_lo, self._t_hi)
         self._body_alpha = alpha
         self._body_active = used
-        return [qdot0[j] + alpha * float(delta[j]) for j in range(6)]
+        return [qdot0[j] + float(delta[j]) for j in range(6)]

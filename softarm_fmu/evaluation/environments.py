@@ -51,6 +51,40 @@ ever runs a controller (nothing is selected by outcome).  Two distributions:
     body ``r + 10 mm`` from every obstacle, no obstacle within ``r_l + 10 mm`` of
     the start tip.  Obstacles centred at tip height on the way make the tip pass
     over about half of them, sweeping the body through them.
+
+``body``: obstacles where the *body* sweeps (the blind spot of tip-only avoidance)
+    Same start, goal distance and height and the same per-obstacle rejection
+    rules as ``paper`` (goal, goal column, start body, start tip, gaps); 1-3
+    obstacles at 25-75 % of the way, lateral offset ~ N(0, 2 cm), each with
+    probability 1/4 a
+
+    * ``low_sphere``: radius 15-35 mm, entirely *below* the straight tip path
+      (top 5 mm + r to half the path height below it, never through the
+      floor): the tip passes over it, the shaft would sweep through it;
+    * ``floor_box``: an axis-aligned box standing on the floor, footprint
+      30-80 mm a side, 20-70 mm tall (at most the path height minus r + 10 mm):
+      the base and the lower shaft must go round it;
+    * ``curtain``: a plate hanging from above the arm's reach (top at 0.40 m)
+      across the way, 60-120 mm wide, facing the start (+-30 deg), its lower
+      edge 10-40 mm below the straight tip path: passed under (the whole arm
+      shorter) or round an edge;
+    * ``fence``: a plate standing on the floor across the way, 60-160 mm wide,
+      30-80 % of the path height tall, facing the start (+-30 deg): the tip can
+      pass over it, the body only round an edge.
+
+    At most one ``curtain`` or ``wall`` and at most one ``fence`` per
+    environment (two can close a pocket).
+
+``mixed`` (the bench's default): every obstacle of every kind above
+    1-3 obstacles, each of a kind drawn uniformly from all nine: ``wall``,
+    ``plate``, ``sphere`` (``paper``), ``float_sphere`` and ``float_plate``
+    (``clutter``'s spheres and plates centred +-1 cm about the tip path, radius
+    15-35 mm, plates 40-100 x 30-60 mm, yaw +-30 deg), ``low_sphere``,
+    ``floor_box``, ``curtain`` and ``fence`` (``body``), with the rejection
+    rules of ``paper``.
+
+Feasibility is checked without running any controller: only the geometric
+rules above decide whether an obstacle is kept (the same for every kind).
 """
 from __future__ import annotations
 
@@ -68,6 +102,8 @@ from ..variables import N_BODY
 __all__ = [
     "PaperSpec",
     "ClutterSpec",
+    "BodySpec",
+    "ALL_KINDS",
     "EnvironmentSpec",
     "SPECS",
     "Environment",
@@ -130,11 +166,52 @@ class ClutterSpec:
     p_sphere: float = 0.5
 
 
+@dataclass(frozen=True)
+class BodySpec:
+    """Ranges of the ``body`` and ``mixed`` distributions (lengths in m, angles in rad)."""
+
+    name: str = "body"
+    goal_distance: tuple[float, float] = (0.12, 0.30)
+    goal_height: tuple[float, float] = (0.08, 0.15)
+    n_obstacles: tuple[int, int] = (1, 3)
+    along: tuple[float, float] = (0.25, 0.75)
+    lateral_sigma: float = 0.02
+    yaw: float = math.radians(30.0)
+    kinds: tuple[str, ...] = ("low_sphere", "floor_box", "curtain", "fence")
+    max_walls: int = 1
+    max_fences: int = 1
+    wall_width: tuple[float, float] = (0.06, 0.16)
+    wall_top: float = 0.40
+    plate_width: tuple[float, float] = (0.06, 0.12)
+    plate_height: tuple[float, float] = (0.06, 0.10)
+    plate_dip: tuple[float, float] = (0.005, 0.020)
+    sphere_radius: tuple[float, float] = (0.015, 0.030)
+    sphere_lift: tuple[float, float] = (0.0, 1.0)
+    float_radius: tuple[float, float] = (0.015, 0.035)
+    float_vertical: tuple[float, float] = (-0.01, 0.01)
+    float_plate: tuple[tuple[float, float], tuple[float, float]] = ((0.04, 0.10), (0.03, 0.06))
+    low_radius: tuple[float, float] = (0.015, 0.035)
+    low_depth: tuple[float, float] = (0.005, 0.5)
+    box_side: tuple[float, float] = (0.03, 0.08)
+    box_height: tuple[float, float] = (0.02, 0.07)
+    curtain_width: tuple[float, float] = (0.06, 0.12)
+    curtain_dip: tuple[float, float] = (0.010, 0.040)
+    fence_width: tuple[float, float] = (0.06, 0.16)
+    fence_height: tuple[float, float] = (0.3, 0.8)
+    min_gap: float = 0.040
+
+
+#: Every obstacle kind of the ``mixed`` distribution.
+ALL_KINDS: tuple[str, ...] = ("wall", "plate", "sphere", "float_sphere", "float_plate",
+                              "low_sphere", "floor_box", "curtain", "fence")
+
 #: Former name of :class:`ClutterSpec`.
 EnvironmentSpec = ClutterSpec
 #: The named distributions.
-SPECS: dict[str, PaperSpec | ClutterSpec] = {"paper": PaperSpec(), "clutter": ClutterSpec()}
-SpecLike = Union[str, PaperSpec, ClutterSpec]
+SPECS: dict[str, PaperSpec | ClutterSpec | BodySpec] = {
+    "paper": PaperSpec(), "clutter": ClutterSpec(), "body": BodySpec(),
+    "mixed": BodySpec(name="mixed", kinds=ALL_KINDS)}
+SpecLike = Union[str, PaperSpec, ClutterSpec, BodySpec]
 
 
 @dataclass(frozen=True)
@@ -147,7 +224,7 @@ class Environment:
     kinds: tuple[str, ...]
 
 
-def resolve_spec(spec: SpecLike) -> PaperSpec | ClutterSpec:
+def resolve_spec(spec: SpecLike) -> PaperSpec | ClutterSpec | BodySpec:
     """The distribution named ``spec`` (or ``spec`` itself if it is a spec).
 
     Raises
@@ -160,8 +237,9 @@ def resolve_spec(spec: SpecLike) -> PaperSpec | ClutterSpec:
             return SPECS[spec]
         except KeyError:
             raise ParameterError(f"environment distribution {spec!r}: expected one of {sorted(SPECS)}") from None
-    if not isinstance(spec, (PaperSpec, ClutterSpec)):
-        raise ParameterError(f"environment distribution {spec!r}: expected a name or a PaperSpec/ClutterSpec")
+    if not isinstance(spec, (PaperSpec, ClutterSpec, BodySpec)):
+        raise ParameterError(f"environment distribution {spec!r}: expected a name or a "
+                             "PaperSpec/ClutterSpec/BodySpec")
     return spec
 
 
@@ -172,28 +250,42 @@ def _start_body(q: np.ndarray, r: float, l0: float, E: float, p0: float) -> np.n
     return np.column_stack([np.full(N_BODY, q[0]), np.full(N_BODY, q[1]), s])
 
 
+def _edges(ob: Any) -> tuple[np.ndarray, np.ndarray]:
+    """End points ``(a, b)`` of the edges of a rectangle (4) or a box (12)."""
+    from ..world.obstacles import Box, Rectangle
+
+    c = ob.corners()
+    if isinstance(ob, Rectangle):
+        return c, np.roll(c, -1, axis=0)
+    if isinstance(ob, Box):  # corners in (sx, sy, sz) binary order: edges differ in one sign
+        pairs = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
+        return c[[i for i, _ in pairs]], c[[j for _, j in pairs]]
+    raise ParameterError(f"obstacle_gap: no edges for a {type(ob).__name__}")
+
+
 def obstacle_gap(a: Any, b: Any) -> float:
-    """Smallest distance between two obstacles (spheres or rectangles); <= 0 where they touch or overlap.
+    """Smallest distance between two obstacles (spheres, rectangles, boxes); <= 0 where they touch or overlap.
 
     Sphere-sphere and sphere-anything are exact (distance of the centre minus the
-    radius).  Two rectangles: the smallest distance between two disjoint convex
-    polygons is attained on an edge of one of them, and where they intersect an
-    edge of one touches the other, so it is the minimum over the eight edges of
+    radius).  Two polytopes (rectangles, boxes): the smallest distance between two
+    disjoint convex polytopes is attained on an edge of one of them (a face-face
+    contact region is bounded by edges), and where they intersect an edge of one
+    touches the other, so it is the minimum over the edges of each of
     :meth:`~softarm_fmu.world.obstacles.Obstacle.segment_distance` to the other one.
     """
-    from ..world.obstacles import Rectangle, Sphere
+    from ..world.obstacles import Box, Rectangle, Sphere
 
     if isinstance(a, Sphere):
         return float(b.signed_distance(a.center)) - a.radius
     if isinstance(b, Sphere):
         return float(a.signed_distance(b.center)) - b.radius
-    if isinstance(a, Rectangle) and isinstance(b, Rectangle):
+    if isinstance(a, (Rectangle, Box)) and isinstance(b, (Rectangle, Box)):
         best = math.inf
         for p, q in ((a, b), (b, a)):
-            c = p.corners()
-            best = min(best, float(np.min(q.segment_distance(c, np.roll(c, -1, axis=0)))))
+            e0, e1 = _edges(p)
+            best = min(best, float(np.min(q.segment_distance(e0, e1))))
         return best
-    raise ParameterError(f"obstacle_gap: expected spheres or rectangles, got {type(a).__name__} "
+    raise ParameterError(f"obstacle_gap: expected spheres, rectangles or boxes, got {type(a).__name__} "
                          f"and {type(b).__name__}")
 
 
@@ -204,13 +296,17 @@ def _facing(psi: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, goal: np.ndarray,
-                    psi: float) -> tuple[Any, str]:
-    """One obstacle of the ``paper`` distribution on the way from ``tip0`` to ``goal``."""
+                    psi: float, kind: str | None = None) -> tuple[Any, str]:
+    """One obstacle of the ``paper`` distribution on the way from ``tip0`` to ``goal``.
+
+    ``kind`` given: that kind (the ``mixed`` distribution has drawn it already).
+    """
     from ..world.obstacles import Rectangle, Sphere
 
     d_hat = np.array([math.cos(psi), math.sin(psi), 0.0])
     lat = np.array([-d_hat[1], d_hat[0], 0.0])
-    kind = spec.kinds[int(rng.integers(len(spec.kinds)))]
+    if kind is None:
+        kind = spec.kinds[int(rng.integers(len(spec.kinds)))]
     s = rng.uniform(*spec.along)
     on_path = tip0 + s * (goal - tip0) + rng.normal(0.0, spec.lateral_sigma) * lat
     if kind == "wall":
@@ -230,6 +326,98 @@ def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray,
         c = on_path + np.array([0.0, 0.0, rng.uniform(*spec.sphere_lift) * rad])
         return Sphere(c, float(rad)), kind
     raise ParameterError(f"obstacle kind {kind!r}: expected 'wall', 'plate' or 'sphere'")
+
+
+def _body_obstacle(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, goal: np.ndarray,
+                   psi: float, r: float) -> tuple[Any, str] | None:
+    """One obstacle of the ``body``/``mixed`` distributions; ``None`` if its kind does not fit here."""
+    from ..world.obstacles import Box, Rectangle, Sphere
+
+    kind = spec.kinds[int(rng.integers(len(spec.kinds)))]
+    if kind in ("wall", "plate", "sphere"):
+        return _paper_obstacle(rng, spec, tip0, goal, psi, kind=kind)  # type: ignore[arg-type]
+    d_hat = np.array([math.cos(psi), math.sin(psi), 0.0])
+    lat = np.array([-d_hat[1], d_hat[0], 0.0])
+    s = rng.uniform(*spec.along)
+    on_path = tip0 + s * (goal - tip0) + rng.normal(0.0, spec.lateral_sigma) * lat
+    zp = float(on_path[2])
+    if kind == "float_sphere":
+        c = on_path + np.array([0.0, 0.0, rng.uniform(*spec.float_vertical)])
+        return Sphere(c, float(rng.uniform(*spec.float_radius))), kind
+    if kind == "float_plate":
+        u, v = _facing(psi, rng.uniform(-spec.yaw, spec.yaw))
+        c = on_path + np.array([0.0, 0.0, rng.uniform(*spec.float_vertical)])
+        return Rectangle(c, u, v, np.array([rng.uniform(*spec.float_plate[0]),
+                                            rng.uniform(*spec.float_plate[1])])), kind
+    if kind == "low_sphere":
+        rad = float(rng.uniform(*spec.low_radius))
+        # top between 5 mm + r below the path and half the path height below it
+        depth = rng.uniform(spec.low_depth[0] + r, max(spec.low_depth[1] * zp, spec.low_depth[0] + r))
+        cz = zp - depth - rad
+        if cz < rad:
+            return None
+        return Sphere(np.array([on_path[0], on_path[1], cz]), rad), kind
+    if kind == "floor_box":
+        h = min(rng.uniform(*spec.box_height), zp - r - GOAL_MARGIN)
+        if h <= 0.005:
+            return None
+        sx, sy = rng.uniform(*spec.box_side), rng.uniform(*spec.box_side)
+        return Box(np.array([on_path[0], on_path[1], 0.5 * h]), np.array([sx, sy, h])), kind
+    if kind == "curtain":
+        u, v = _facing(psi, rng.uniform(-spec.yaw, spec.yaw))
+        w = rng.uniform(*spec.curtain_width)
+        lower = zp - rng.uniform(*spec.curtain_dip)
+        c = np.array([on_path[0], on_path[1], 0.5 * (lower + spec.wall_top)])
+        return Rectangle(c, u, v, np.array([w, spec.wall_top - lower])), kind
+    if kind == "fence":
+        u, v = _facing(psi, rng.uniform(-spec.yaw, spec.yaw))
+        w = rng.uniform(*spec.fence_width)
+        h = rng.uniform(*spec.fence_height) * zp
+        return Rectangle(np.array([on_path[0], on_path[1], 0.5 * h]), u, v, np.array([w, h])), kind
+    raise ParameterError(f"obstacle kind {kind!r}: expected one of {list(ALL_KINDS)}")
+
+
+def _draw_body(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, body0: np.ndarray,
+               r: float) -> tuple[np.ndarray, list[Any], list[str]] | None:
+    """Goal and obstacles of the ``body``/``mixed`` distributions (the rules of :func:`_draw_paper`)."""
+    psi = rng.uniform(-math.pi, math.pi)
+    dist = rng.uniform(*spec.goal_distance)
+    hz = rng.uniform(*spec.goal_height)
+    goal = np.array([tip0[0], tip0[1], 0.0]) + dist * np.array([math.cos(psi), math.sin(psi), 0.0]) \
+        + np.array([0.0, 0.0, hz])
+    column = np.column_stack([np.full(N_BODY, goal[0]), np.full(N_BODY, goal[1]),
+                              np.linspace(0.0, goal[2], N_BODY)])
+    keep_out = np.vstack([goal[None, :], column, body0])
+    obstacles: list[Any] = []
+    kinds: list[str] = []
+    for _k in range(int(rng.integers(spec.n_obstacles[0], spec.n_obstacles[1] + 1))):
+        for _t in range(OBSTACLE_TRIES):
+            drawn = _body_obstacle(rng, spec, tip0, goal, psi, r)
+            if drawn is None:
+                continue
+            ob, kind = drawn
+            if kind in ("wall", "curtain") and (kinds.count("wall") + kinds.count("curtain")) >= spec.max_walls:
+                continue
+            if kind == "fence" and kinds.count("fence") >= spec.max_fences:
+                continue
+            if not _fits(ob, obstacles, keep_out, tip0, r, spec.min_gap):
+                continue
+            obstacles.append(ob)
+            kinds.append(kind)
+            break
+    if not obstacles:
+        return None
+    return goal, obstacles, kinds
+
+
+def _fits(ob: Any, placed: list[Any], keep_out: np.ndarray, tip0: np.ndarray, r: float,
+          min_gap: float) -> bool:
+    """The controller-free feasibility rules of one obstacle (module docstring)."""
+    if float(np.min(ob.signed_distance(keep_out))) < r + GOAL_MARGIN:
+        return False
+    if float(ob.signed_distance(tip0)) < SENSOR_RANGE + GOAL_MARGIN:
+        return False
+    return all(obstacle_gap(ob, other) >= min_gap for other in placed)
 
 
 def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, body0: np.ndarray,
@@ -300,7 +488,7 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
     Parameters
     ----------
     seed : int
-    spec : str, PaperSpec or ClutterSpec
+    spec : str, PaperSpec, ClutterSpec or BodySpec
     duration : float, optional
         Simulated time [s]; default ``ceil(2.5 |goal - start tip| / v_d + 10)`` (``v_d`` = 0.025 m/s of the default gains).
 
@@ -327,6 +515,11 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
             if drawn is None:
                 continue
             goal, obstacles, kinds = drawn
+        elif isinstance(sp, BodySpec):
+            drawn_b = _draw_body(rng, sp, tip0, body0, r)
+            if drawn_b is None:
+                continue
+            goal, obstacles, kinds = drawn_b
         else:
             goal, obstacles, kinds = _draw_clutter(rng, sp, tip0)
         if float(min_signed_distance(obstacles, goal[None, :])[0]) < r + GOAL_MARGIN:

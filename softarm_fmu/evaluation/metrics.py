@@ -36,6 +36,11 @@ checked against a hand computation.  :func:`compute_metrics` assembles them:
     ``actuator_saturation_per_actuator_s`` the same per actuator.
 ``steps``, ``sim_time_s``, ``wall_time_s``
     Size and cost of the run (``wall_time_s``: FMU instantiation to termination).
+``min_tube_clearance_m``, ``collision_part``, ``closest_approach_s``
+    With ``obstacles``: the exact clearance of the whole arm (the tube of radius
+    ``r`` about the arc, :func:`tube_contact`), where its deepest contact is
+    (``"tip"``, ``"body"`` or ``"none"``) and the arc length of the closest
+    approach [m]; any contact makes ``collision`` true (never a success).
 
 Extra keys: ``dt``, ``fmi_version``, ``fmu``, ``error``, ``stall_start_s``,
 ``longest_stall_s``, ``min_goal_distance_m`` (per goal), ``max_tip_speed_m_s``,
@@ -47,6 +52,7 @@ are none), ``state_at_limit_s`` (time any actuator *state* sat on a limit),
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -65,6 +71,9 @@ __all__ = [
     "geometric_goals_reached",
     "clearances",
     "wilson_interval",
+    "sign_test",
+    "TubeContact",
+    "tube_contact",
     "compute_metrics",
     "METRIC_KEYS",
 ]
@@ -243,6 +252,93 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def sign_test(a_only: int, b_only: int) -> float:
+    """Exact two-sided sign test p-value of paired discordant counts (``scipy.stats.binomtest``).
+
+    ``a_only``: pairs where only A succeeded, ``b_only``: only B; 1.0 when both are 0.
+    """
+    n = int(a_only) + int(b_only)
+    if n == 0:
+        return 1.0
+    from scipy.stats import binomtest
+
+    return float(binomtest(int(a_only), n, 0.5, alternative="two-sided").pvalue)
+
+
+@dataclass(frozen=True)
+class TubeContact:
+    """Whole-arm clearance of a recording (:func:`tube_contact`).
+
+    Attributes
+    ----------
+    clearance : ndarray, shape (T,)
+        Per sample, the smallest exact distance between the tube of radius ``r``
+        about the arc and any obstacle (negative: penetration) [m].
+    min_clearance : float
+        Its minimum over the run.
+    part : {"tip", "body", "none"}
+        Where the deepest contact is (``"none"`` without contact): ``"tip"`` when the
+        arc's closest point there is its end ``s = l`` (the tube's end cap), else ``"body"``.
+    closest_s : float
+        Arc length of the arc's closest point at the closest approach [m].
+    closest_sigma : float
+        The same as a fraction of the length.
+    closest_time_s : float
+        When [s].
+    closest_obstacle : int
+        Index of the obstacle.
+    """
+
+    clearance: np.ndarray
+    min_clearance: float
+    part: str
+    closest_s: float
+    closest_sigma: float
+    closest_time_s: float
+    closest_obstacle: int
+
+
+def recorded_phi(rec: Any) -> np.ndarray:
+    """Bending-plane angle per sample: the recorded ``phi``, else from the backbone (tip minus base).
+
+    The arc lies in the vertical plane through the base and the tip, so
+    ``atan2(y_tip - y_b, x_tip - x_b)`` is ``phi`` wherever the arm is bent (and
+    irrelevant where it is straight).
+    """
+    ch = getattr(rec, "channels", None)
+    if ch is not None and "phi" in ch:
+        return np.asarray(ch["phi"], dtype=float)
+    b = np.asarray(rec.body, dtype=float)
+    return np.arctan2(b[:, -1, 1] - b[:, 0, 1], b[:, -1, 0] - b[:, 0, 0])
+
+
+def tube_contact(rec: Any, obstacles: Sequence[Any], r: float, dt: float) -> TubeContact | None:
+    """Exact whole-arm clearance of a recording, vectorised over all samples and obstacles.
+
+    Uses :func:`softarm_fmu.world.clearance.tube_clearances` on the recorded
+    configurations (base ``q[:, :2]``, ``kappa``, ``phi`` (:func:`recorded_phi`),
+    ``length``): the distance between the tube of radius ``r`` about the arc and
+    each obstacle, exact for spheres and within ``1e-10`` m for plates and boxes
+    (the kernel's refinement).  ``None`` without obstacles or samples.
+    """
+    if not obstacles or rec.n == 0:
+        return None
+    from ..world.clearance import tube_clearances
+
+    q = np.asarray(rec.q, dtype=float)
+    L = np.asarray(rec.length, dtype=float)
+    c = tube_clearances(q[:, 0], q[:, 1], np.asarray(rec.kappa, dtype=float), recorded_phi(rec), L,
+                        list(obstacles), float(r))
+    d = c.distance  # (T, M)
+    per = np.min(d, axis=1)
+    k, m = np.unravel_index(int(np.argmin(d)), d.shape)
+    s = float(c.s[k, m])
+    sigma = s / float(L[k]) if L[k] > 0 else 0.0
+    dmin = float(d[k, m])
+    part = "none" if dmin >= 0.0 else ("tip" if sigma >= 1.0 - 1e-9 else "body")
+    return TubeContact(per, dmin, part, s, sigma, float(k * dt), int(m))
+
+
 def _num(x: float | None) -> float | None:
     if x is None:
         return None
@@ -293,6 +389,7 @@ def compute_metrics(
     signed_distance: Callable[[np.ndarray], np.ndarray] | None = None,
     distances: tuple[np.ndarray, np.ndarray] | None = None,
     goals_reached_at: Sequence[float | None] | None = None,
+    obstacles: Sequence[Any] | None = None,
     steps: int | None = None,
     wall_time_s: float = float("nan"),
     extra: dict[str, Any] | None = None,
@@ -359,6 +456,9 @@ def compute_metrics(
             if np.any(near):
                 mean_kappa_near = float(np.mean(np.asarray(rec.kappa)[near]))
     collision = bool((tip_clear is not None and tip_clear < 0) or (body_clear is not None and body_clear < 0))
+    tube = tube_contact(rec, obstacles, r, dt) if obstacles and n else None
+    if tube is not None and tube.min_clearance < 0.0:
+        collision = True
 
     sat_total, sat_per = saturation_time(rec.q_cmd, dt, q_min, q_max)
     q = np.asarray(rec.q, dtype=float)
@@ -403,6 +503,16 @@ def compute_metrics(
         "max_kappa_1_m": _num(float(np.max(rec.kappa))) if n else None,
         "mean_kappa_near_obstacles_1_m": mean_kappa_near,
     }
+    if tube is not None:
+        m["min_tube_clearance_m"] = tube.min_clearance
+        m["collision_part"] = tube.part
+        m["closest_approach_s"] = tube.closest_s
+        m["closest_approach_sigma"] = tube.closest_sigma
+        m["closest_approach_time_s"] = tube.closest_time_s
+    elif n:
+        m["min_tube_clearance_m"] = None
+        m["collision_part"] = "none"
+        m["closest_approach_s"] = None
     if extra:
         m.update(extra)
     return m
