@@ -19,7 +19,10 @@ Schema (all lengths in m, times in s)::
                                   # size = [along u, along v] > 0
     type = "box"                  # center, size = [x, y, z] > 0 (axis-aligned)
 
-Unknown keys are errors (they are usually typos), and so is a goal inside a
+``name`` must be a plain file-name component (it names the output folder: no ``/``,
+no ``..``).  Goal positions and obstacle centres lie within ``+-WORKSPACE_M`` (100 m)
+of the origin, sizes and radii are at most ``2 * WORKSPACE_M``.  The file must be
+UTF-8.  Unknown keys are errors (they are usually typos), and so is a goal inside a
 solid obstacle.  Every error is a :class:`~softarm_fmu.errors.ScenarioError`
 whose message names the file, the key (e.g. ``obstacles[2].radius``) and the
 offending value.
@@ -27,6 +30,7 @@ offending value.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +49,15 @@ BUILTIN = ("fig5", "fig6", "fig7")
 
 #: Default goal tolerance [m].
 DEFAULT_TOLERANCE = 0.002
+
+#: Workspace bound [m]: every coordinate of a goal or obstacle centre lies within
+#: +-WORKSPACE_M of the origin, and every obstacle size / radius is at most 2 * WORKSPACE_M
+#: (the arm is ~0.1 m long on a base that moves at most 1 m; 1e300 m made the metrics infinite).
+WORKSPACE_M = 100.0
+
+#: Longest scenario name (it becomes a folder name).
+NAME_MAX = 100
+_NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,%d}" % (NAME_MAX - 1))
 
 
 @dataclass
@@ -86,7 +99,7 @@ class _Ctx:
         return ScenarioError(f"{self.path}: {key} = {value!r}: expected {expected}")
 
     def number(self, tbl: dict[str, Any], key: str, where: str, *, positive: bool = False,
-               default: float | None = None) -> float:
+               default: float | None = None, bound: float | None = None) -> float:
         full = f"{where}{key}"
         if key not in tbl:
             if default is not None:
@@ -97,10 +110,12 @@ class _Ctx:
             raise self.err(full, v, "a finite number")
         if positive and not v > 0:
             raise self.err(full, v, "a number > 0")
+        if bound is not None and abs(v) > bound:
+            raise self.err(full, v, f"a number within +-{bound:g} m (the workspace bound)")
         return float(v)
 
     def vector(self, tbl: dict[str, Any], key: str, where: str, n: int, *,
-               positive: bool = False) -> NDArray[np.float64]:
+               positive: bool = False, bound: float | None = None) -> NDArray[np.float64]:
         full = f"{where}{key}"
         if key not in tbl:
             raise ScenarioError(f"{self.path}: missing key {full!r}")
@@ -111,6 +126,8 @@ class _Ctx:
             raise self.err(full, v, f"a list of {n} finite numbers")
         if positive and any(x <= 0 for x in v):
             raise self.err(full, v, f"a list of {n} numbers > 0")
+        if bound is not None and any(abs(x) > bound for x in v):
+            raise self.err(full, v, f"a list of {n} numbers within +-{bound:g} m (the workspace bound)")
         return np.array(v, dtype=float)
 
     def keys(self, tbl: dict[str, Any], allowed: set[str], where: str) -> None:
@@ -126,13 +143,15 @@ def _obstacle(ctx: _Ctx, tbl: Any, i: int) -> Obstacle:
     kind = tbl.get("type")
     if kind == "sphere":
         ctx.keys(tbl, {"type", "center", "radius"}, where)
-        return Sphere(ctx.vector(tbl, "center", where, 3), ctx.number(tbl, "radius", where, positive=True))
+        return Sphere(ctx.vector(tbl, "center", where, 3, bound=WORKSPACE_M),
+                      ctx.number(tbl, "radius", where, positive=True, bound=2 * WORKSPACE_M))
     if kind == "box":
         ctx.keys(tbl, {"type", "center", "size"}, where)
-        return Box(ctx.vector(tbl, "center", where, 3), ctx.vector(tbl, "size", where, 3, positive=True))
+        return Box(ctx.vector(tbl, "center", where, 3, bound=WORKSPACE_M),
+                   ctx.vector(tbl, "size", where, 3, positive=True, bound=2 * WORKSPACE_M))
     if kind == "rectangle":
         ctx.keys(tbl, {"type", "center", "u", "v", "size"}, where)
-        c = ctx.vector(tbl, "center", where, 3)
+        c = ctx.vector(tbl, "center", where, 3, bound=WORKSPACE_M)
         u = ctx.vector(tbl, "u", where, 3)
         v = ctx.vector(tbl, "v", where, 3)
         for name, a in (("u", u), ("v", v)):
@@ -140,7 +159,7 @@ def _obstacle(ctx: _Ctx, tbl: Any, i: int) -> Obstacle:
                 raise ctx.err(f"{where}{name}", tbl[name], "a unit vector (length 1 within 1e-3)")
         if abs(float(u @ v)) > 1e-3:
             raise ctx.err(f"{where}v", tbl["v"], f"a vector perpendicular to u = {tbl['u']!r}")
-        return Rectangle(c, u, v, ctx.vector(tbl, "size", where, 2, positive=True))
+        return Rectangle(c, u, v, ctx.vector(tbl, "size", where, 2, positive=True, bound=2 * WORKSPACE_M))
     raise ctx.err(f"{where}type", kind, 'one of "sphere", "rectangle", "box"')
 
 
@@ -157,6 +176,9 @@ def parse_scenario(data: dict[str, Any], source: Path | str = "<scenario>") -> S
     name = data.get("name")
     if not isinstance(name, str) or not name:
         raise ctx.err("name", name, "a non-empty string")
+    if not _NAME_RE.fullmatch(name) or name in (".", ".."):
+        raise ctx.err("name", name, "a plain file-name component (letters, digits, '.', '_', '-', "
+                      f"at most {NAME_MAX} characters, not starting with '.' or '-'; it names the output folder)")
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ctx.err("description", description, "a string")
@@ -177,8 +199,9 @@ def parse_scenario(data: dict[str, Any], source: Path | str = "<scenario>") -> S
         if not isinstance(g, dict):
             raise ctx.err(f"goals[{i}]", g, "a table")
         ctx.keys(g, {"position", "tolerance"}, where)
-        goals.append(Goal(ctx.vector(g, "position", where, 3),
-                          ctx.number(g, "tolerance", where, positive=True, default=DEFAULT_TOLERANCE)))
+        goals.append(Goal(ctx.vector(g, "position", where, 3, bound=WORKSPACE_M),
+                          ctx.number(g, "tolerance", where, positive=True, default=DEFAULT_TOLERANCE,
+                                     bound=2 * WORKSPACE_M)))
 
     obs_raw = data.get("obstacles", [])
     if not isinstance(obs_raw, list):
@@ -237,6 +260,12 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             data = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+                            f"{exc.start}); TOML files must be UTF-8") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: nested too deeply (arrays or tables inside each other "
+                            "beyond what a scenario needs)") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read: {exc}") from None
     return parse_scenario(data, path)
