@@ -151,6 +151,14 @@ def maps(a: Analysis, out: Path) -> Path:
 def steps(a: Analysis, out: Path) -> Path:
     """Predicted against co-simulated small-step responses."""
     plt = _plt()
+    if not a.steps:  # no loop was validated (unstable, or no finite critical gain): say why
+        fig, ax = plt.subplots(1, 1, figsize=(7, 3))
+        why = [f"{name}: {a.data.get(key, {}).get('validation', {}).get('skipped', 'not validated')}"
+               for name, key in (("PD stop", "pd_stop"), ("null space", "nullspace"))]
+        ax.text(0.5, 0.5, "no step response co-simulated\n" + "\n".join(why), ha="center", va="center",
+                fontsize=9, transform=ax.transAxes)
+        ax.set_axis_off()
+        return _save(fig, out / "steps.png")
     fig, axs = plt.subplots(1, len(a.steps), figsize=(5.5 * len(a.steps), 4))
     for ax, s in zip(np.atleast_1d(axs), a.steps):
         ax.plot(s.t, s.simulated, "tab:blue", lw=2.5, alpha=0.6, label="co-simulated (FMU)")

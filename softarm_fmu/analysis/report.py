@@ -514,21 +514,24 @@ def _design(f: FMUFile, P: DiscretePlant, model: LoopModel, gains: Gains, quick:
 
 
 def write_report(a: Analysis, out: str | Path) -> list[Path]:
-    """Write ``report.json``, ``report.md`` and the figures into ``out``; returns the paths."""
+    """Write ``report.json``, ``report.md`` and the figures; they replace ``out`` as a whole.
+
+    Written into a temporary folder beside ``out`` that takes its place when all are
+    written (:func:`softarm_fmu.outdir.staged_dir`): never a new report.json beside old
+    pictures, nor a report without its report.md.  Returns the paths in ``out``.
+    """
+    from ..outdir import staged_dir
     from . import figures
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    p = out / "report.json"
-    p.write_text(json.dumps(a.data, indent=1, allow_nan=False))
-    paths.append(p)
-    figs = figures.make_all(a, out)
-    paths += figs
-    p = out / "report.md"
-    p.write_text(markdown(a.data, [f.name for f in figs]))
-    paths.append(p)
-    return paths
+    with staged_dir(out) as stage:
+        names = ["report.json"]
+        (stage / "report.json").write_text(json.dumps(a.data, indent=1, allow_nan=False))
+        figs = figures.make_all(a, stage)
+        names += [f.name for f in figs]
+        (stage / "report.md").write_text(markdown(a.data, [f.name for f in figs]))
+        names.append("report.md")
+    return [out / n for n in names]
 
 
 def _n(x: Any, fmt: str = ".3g") -> str:
@@ -600,6 +603,9 @@ def markdown(d: dict, figures: Sequence[str]) -> str:
     add("| --- | --- | --- | --- | --- |")
     for name, s in (("PD stop", pd), ("null space", ns)):
         v = s["validation"]
+        if "skipped" in v:  # no co-simulated validation (unstable, or no finite critical gain)
+            add(f"| {name} | skipped: {v['skipped']} | n/a | n/a | n/a |")
+            continue
         add(f"| {name} | {v['step']} | {_n(v['predicted_overshoot'], '.4%')} / {_n(v['simulated_overshoot'], '.4%')} | "
             f"{_n(v['predicted_settling_s'])} / {_n(v['simulated_settling_s'])} | "
             f"{_n(v['predicted_critical_gain'], '.4g')} / {_n(v['simulated_critical_gain'], '.4g')} |")
