@@ -1,17 +1,18 @@
 """The ``softarm`` command line: ``softarm VERB ...`` (build, validate, run, demo, bench, analyze).
 
 Each verb's work lives in its own module; this file only parses arguments and
-turns :class:`~softarm_fmu.errors.SoftArmError` into a one-line message and
-exit status 2.
+turns :class:`~softarm_fmu.errors.SoftArmError` (and an OS error about a path the
+user gave) into a one-line message and exit status 2, Ctrl-C into one line and 130.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import Callable, Sequence
 
-from .errors import SoftArmError
+from .errors import BuildError, RunInterrupted, SoftArmError
 
 
 def _lazy(target: str) -> Callable[[argparse.Namespace], int | None]:
@@ -120,13 +121,47 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+#: OS errors that come from what a user typed (a path): one line, exit 2.  Other OS errors
+#: (and every other exception) are internal and keep their traceback.
+USER_OS_ERRORS: tuple[type[OSError], ...] = (
+    FileExistsError, FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError,
+)
+
+
+def _one_line(text: str) -> str:
+    lines = [ln.strip() for ln in str(text).splitlines() if ln.strip()]
+    return lines[0] + (f" (+{len(lines) - 1} more lines)" if len(lines) > 1 else "") if lines else ""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``softarm`` console script."""
+    """Entry point of the ``softarm`` console script.
+
+    Exit status: 0 success, 1 a command's own failure verdict (e.g. ``demo`` runs not as
+    claimed), 2 a user error (bad parameter, scenario, path: one line ``softarm VERB: error:
+    ...`` on stderr, no traceback), 130 interrupted (Ctrl-C; one line saying what was kept).
+    ``SOFTARM_DEBUG=1`` shows the traceback of a user error too.
+    """
     args = parser().parse_args(argv)
+    verb = args.verb
+    debug = bool(os.environ.get("SOFTARM_DEBUG"))
     try:
         rc = args.func(args)
+    except RunInterrupted as exc:
+        print(f"softarm {verb}: interrupted: {_one_line(str(exc))}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print(f"softarm {verb}: interrupted; nothing was written", file=sys.stderr)
+        return 130
     except SoftArmError as exc:
-        print(f"softarm {args.verb}: error: {exc}", file=sys.stderr)
+        if debug:
+            raise
+        msg = str(exc) if isinstance(exc, BuildError) else _one_line(str(exc))
+        print(f"softarm {verb}: error: {msg}", file=sys.stderr)
+        return 2
+    except USER_OS_ERRORS as exc:
+        if exc.filename is None or debug:
+            raise
+        print(f"softarm {verb}: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     return int(rc or 0)
 

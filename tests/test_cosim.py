@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from softarm_fmu.sim.cosim import CosimResult, simulate
-from softarm_fmu.errors import FMUError, RunIncomplete
+from softarm_fmu.errors import FMUError, ParameterError, RunIncomplete
 from softarm_fmu.sim.cosim import ControllerBase
 from softarm_fmu.variables import Q_START_DEFAULT
 
@@ -108,15 +108,16 @@ def test_stop_when_done_holds_then_stops(fmu_paths) -> None:
 
 
 @pytest.mark.parametrize("version", [2, 3])
-def test_fmu_error_mid_run_raises_and_keeps_the_recording(fmu_paths, version: int) -> None:
+def test_non_finite_set_point_mid_run_raises_and_keeps_the_recording(fmu_paths, version: int) -> None:
+    """The master stops a NaN set-point before it reaches the FMU and blames the controller
+    (the FMU's own rejection of a NaN input is tested in test_fmu_errors)."""
     with pytest.raises(RunIncomplete) as ei:
         _run(fmu_paths[version], duration=2.0, nan_at=30, stop_when_done=False)
     exc = ei.value
-    assert isinstance(exc.__cause__, FMUError)
-    assert "q_cmd[3]" in str(exc.__cause__)  # the FMU's log names the bad element
-    assert exc.__cause__.function.startswith(f"fmi{version}Set") and exc.__cause__.status == "Error"
+    assert isinstance(exc.__cause__, ParameterError) and not isinstance(exc.__cause__, FMUError)
+    assert "the controller produced a non-finite set-point q_cmd[3]" in str(exc.__cause__)
     res: CosimResult = exc.partial
-    assert res.error is not None and "FMUError" in res.error
+    assert res.error is not None and "ParameterError" in res.error
     # 29 steps went through; sample 29 (t = 0.58 s) was read before the bad set-point
     assert res.steps == 29 and res.rec.n == 30
     assert np.all(np.isfinite(res.rec.x_tip)) and res.rec.t[-1] == pytest.approx(29 * DT)

@@ -112,6 +112,9 @@ class Gains:
                 raise ParameterError(f"gain {_cli_name(f.name)} must be > 0, got {val!r}")
             if f.name in _NON_NEGATIVE and not val >= 0:
                 raise ParameterError(f"gain {_cli_name(f.name)} must be >= 0, got {val!r}")
+            if f.name in UPPER_BOUNDS and not val <= UPPER_BOUNDS[f.name]:
+                raise ParameterError(f"gain {_cli_name(f.name)} = {val!r} is above its bound "
+                                     f"{UPPER_BOUNDS[f.name]:g} (see softarm_fmu.controller.gains.UPPER_BOUNDS)")
         if not self.f_max > self.f_min:
             raise ParameterError(f"f_max must exceed f_min, got f_min={self.f_min!r}, f_max={self.f_max!r}")
         r = self.r_ref
@@ -127,6 +130,15 @@ class Gains:
 _POSITIVE = frozenset({"K_v", "v_d", "r_l", "dt"})
 #: Gains that must be non-negative (0 switches the term off).
 _NON_NEGATIVE = frozenset({"K_omega", "c", "r_gl", "K_P", "K_D", "K_Pz", "K_Dz", "lambda_", "c_e"})
+
+#: Upper bounds of the gains (SI units, as in :class:`Gains`), far beyond any useful value
+#: (the defaults are 10-1000 times smaller) and low enough that the controller's arithmetic
+#: stays finite: ``K_v = 1e308`` or ``v_d = 1e300`` made the set-point NaN.  ``dt`` is
+#: bounded below by the recording bound of the master (``duration / dt`` steps).
+UPPER_BOUNDS: dict[str, float] = {
+    "K_omega": 1e4, "K_v": 1e4, "c": 1e3, "v_d": 10.0, "r_gl": 10.0, "r_l": 10.0,
+    "K_P": 1e6, "K_D": 1e4, "K_Pz": 1e6, "K_Dz": 1e4, "lambda_": 10.0, "c_e": 1e3, "dt": 10.0,
+}
 
 #: Names accepted by :func:`gains_from_overrides` (CLI ``--param`` and TOML) -> field name.
 OVERRIDE_NAMES: dict[str, str] = {

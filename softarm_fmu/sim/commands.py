@@ -7,9 +7,10 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from ..errors import FMUError, RunIncomplete
+from ..errors import FMUError, RunIncomplete, RunInterrupted
+from ..outdir import check_out_dir, staged_dir
 from ..evaluation.formatting import fmt as _fmt
-from .results import json_default as _json_default
+from .results import RUN_FILES, write_json
 from .run import _load_scenario, run_scenario
 
 __all__ = ["format_table", "cli_run", "cli_demo", "DEMO_RUNS"]
@@ -60,7 +61,14 @@ def _default_out(*parts: str) -> Path:
 
 
 def cli_run(args: argparse.Namespace) -> int:
-    """``softarm run SCENARIO``: co-simulate, write the results, print the metrics."""
+    """``softarm run SCENARIO``: co-simulate, write the results, print the metrics.
+
+    ``--out`` is checked before the run and replaced as a whole when the results are
+    written.  A run that ends early (an error, Ctrl-C) leaves its recorded part as the
+    result in ``--out`` (``metrics.json`` with ``"complete": false``, ``trajectory.csv``)
+    and raises :class:`~softarm_fmu.errors.RunIncomplete` / ``RunInterrupted`` with one line
+    saying so (exit 2 / 130).
+    """
     if str(args.scenario).endswith(".ssp"):  # an SSP archive: softarm_fmu.sim.ssp
         from .ssp import cli_run_ssp
 
@@ -70,12 +78,18 @@ def cli_run(args: argparse.Namespace) -> int:
     if fmu is not None and not Path(fmu).is_file() and not Path(fmu).is_dir():
         raise FMUError(f"--fmu {fmu!r} does not exist; expected an .fmu file with the SoftArm interface")
     out = Path(args.out) if args.out else _default_out("run", f"{sc.name}-{args.controller}")
+    check_out_dir(out, allowed=RUN_FILES)
     try:
         m = run_scenario(sc, args.controller, int(args.fmi), args.param, args.ideal, fmu, out,
                          plots=not args.no_plots, progress=sys.stderr.isatty())
     except RunIncomplete as exc:
-        print(f"softarm run: the recorded part ({exc.partial.result.steps} steps) is in {out}", file=sys.stderr)
-        raise
+        kept = (f"the recorded part ({exc.partial.result.steps} steps, metrics.json with \"complete\": false, "
+                f"trajectory.csv) is the result in {out}")
+        if isinstance(exc, RunInterrupted):
+            raise RunInterrupted(f"after {exc.partial.result.steps} steps; {kept}", exc.partial) from None
+        raise RunIncomplete(f"{exc}; {kept}", exc.partial) from exc.__cause__
+    except KeyboardInterrupt:
+        raise RunInterrupted(f"before the results were complete; {out} is as it was", None) from None
     print(_summary(m))
     print(f"results in {out}/ (metrics.json, trajectory.csv"
           + ("" if args.no_plots else ", snapshots.png, actuators.png, timeseries.png") + ")")
@@ -136,6 +150,8 @@ def _demo_run(scen: str, ctrl: str, fmu: Path, out: Path | None, plots: bool) ->
     """One demo run; an FMU failure becomes a row with ``error`` (its recorded part is kept)."""
     try:
         return run_scenario(scen, ctrl, 2, None, False, fmu, out, plots=plots)
+    except RunInterrupted:
+        raise
     except RunIncomplete as exc:
         m = dict(exc.partial.metrics)
         m["error"] = f"{type(exc.__cause__).__name__}: {exc.__cause__}"
@@ -145,10 +161,24 @@ def _demo_run(scen: str, ctrl: str, fmu: Path, out: Path | None, plots: bool) ->
 
 
 def cli_demo(args: argparse.Namespace) -> int:
-    """``softarm demo``: build and validate the FMUs, run fig5 (EFP, MFI) and fig7 (MFI), print a table."""
+    """``softarm demo``: build and validate the FMUs, run fig5 (EFP, MFI) and fig7 (MFI), print a table.
+
+    ``--out`` is checked first and replaced as a whole at the end (interrupted: left as it was).
+    """
+    out = Path(args.out) if getattr(args, "out", None) else _default_out("demo")
+    allowed = {"summary.json", *(f"{scen}-{ctrl}" for scen, ctrl, _ in DEMO_RUNS)}
+    check_out_dir(out, allowed=allowed)
+    try:
+        with staged_dir(out) as stage:
+            return _demo(out, stage)
+    except (KeyboardInterrupt, RunInterrupted):
+        raise RunInterrupted(f"{out} is as it was", None) from None
+
+
+def _demo(out: Path, stage: Path) -> int:
+    """The demo, writing into ``stage`` (which becomes ``out`` when it returns)."""
     from ..fmu.build import build_fmu
 
-    out = Path(args.out) if getattr(args, "out", None) else _default_out("demo")
     print("1. building the SoftArm FMUs (incremental)")
     paths = {v: build_fmu(v) for v in (2, 3)}
     for v, p in paths.items():
@@ -159,7 +189,7 @@ def cli_demo(args: argparse.Namespace) -> int:
     rows = []
     ok = []
     for scen, ctrl, claim in DEMO_RUNS:
-        d = out / f"{scen}-{ctrl}"
+        d = stage / f"{scen}-{ctrl}"
         m = _demo_run(scen, ctrl, paths[2], d, plots=True)
         rows.append(m)
         met = not m.get("error") and _expectation_met(scen, ctrl, m)
@@ -181,10 +211,8 @@ def cli_demo(args: argparse.Namespace) -> int:
     print()
     print(f"pictures and data: {out}/<scenario>-<controller>/ "
           "(snapshots.png, actuators.png, timeseries.png, metrics.json, trajectory.csv)")
-    summary = out / "summary.json"
-    summary.write_text(json.dumps({"runs": rows, "fmi3_fig5_mfi": m3, "validation_failed": failed},
-                                  indent=2, default=_json_default) + "\n")
-    print(f"summary: {summary}")
+    write_json(stage / "summary.json", {"runs": rows, "fmi3_fig5_mfi": m3, "validation_failed": failed})
+    print(f"summary: {out / 'summary.json'}")
     if failed:
         print(f"validation FAILED: {', '.join(failed)}")
     if not all(ok):

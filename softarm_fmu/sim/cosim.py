@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol, Sequence
 
@@ -38,6 +38,7 @@ import numpy as np
 from ..controller.core import PlantInfo
 from ..errors import FMUError, ParameterError, RunIncomplete, RunInterrupted, VariableError
 from ..fmi import FMUFile, FMUInstance, load_fmu
+from ..fmi.names import parse_element_name
 from ..telemetry import Channel
 from ..variables import by_name
 
@@ -174,6 +175,9 @@ class CosimResult:
         Whether the controller reported all goals reached.
     error : str or None
         Message of the error that ended the run early, if any.
+    plant_values : dict
+        The FMU's values, read back after initialisation, of every parameter that was set
+        (base name -> list of all elements): what the plant really ran with.
     """
 
     rec: Recording
@@ -187,6 +191,7 @@ class CosimResult:
     goals_reached_at: list[float | None] | None = None
     done: bool = False
     error: str | None = None
+    plant_values: dict[str, list[float]] = field(default_factory=dict)
 
 
 def check_interface(fmu: FMUFile) -> None:
@@ -316,7 +321,9 @@ def simulate(
     check_interface(f)
     steps_f = duration / dt
     if not math.isfinite(steps_f) or steps_f > 2**53:
-        raise ParameterError(f"duration / dt = {duration!r} / {dt!r} is not a usable number of steps")
+        raise ParameterError(f"duration / dt = {duration!r} / {dt!r} = {steps_f:.3g} steps, far above what the "
+                             f"recording limit of {max_record_bytes / 2**20:.0f} MiB allows; shorten the duration "
+                             "or lengthen dt")
     n_steps = int(round(steps_f))
     shapes = {n: f.variable(n).shape for n in RECORDED}
     shapes[INPUT] = (6,)
@@ -342,6 +349,8 @@ def simulate(
         inst.exit_initialization()
         plant = _plant_info(inst)
         result.plant = plant
+        for base in dict.fromkeys(parse_element_name(str(k))[0] for k in (plant_params or {})):
+            result.plant_values[base] = np.asarray(inst.get_float64(base), dtype=float).reshape(-1).tolist()
         ctrl = make_controller(plant)
         names = _check_controller(f, ctrl)
         shapes = {n: f.variable(n).shape for n in names}
@@ -382,6 +391,20 @@ def _finish(result: CosimResult, rec: Recording, ctrl: Any, inst: FMUInstance | 
         result.done = bool(ctrl.done)
 
 
+def _nonfinite_setpoint(u: np.ndarray, t: float) -> ParameterError:
+    """The error of a controller step whose set-point is not finite (NaN or infinite).
+
+    It is the controller's output, not a bad FMU input: the gains or plant parameters
+    made its arithmetic overflow.  ``exc.nonfinite_setpoint`` is ``True`` (the scenario
+    runner adds the values that were set).
+    """
+    j = int(np.flatnonzero(~np.isfinite(u))[0])
+    exc = ParameterError(f"the controller produced a non-finite set-point q_cmd[{j + 1}] = {u[j]} at t = {t:.6g} s; "
+                         "check the gains and plant parameters (values far from the defaults overflow)")
+    exc.nonfinite_setpoint = True  # type: ignore[attr-defined]
+    return exc
+
+
 def _loop(inst: FMUInstance, ctrl: Any, names: Sequence[str], rec: Recording, result: CosimResult,
           n_steps: int, dt: float, stop_when_done: bool, hold_s: float, bar: Any) -> None:
     """The hot loop (kept free of per-step allocation beyond the controller's own)."""
@@ -394,6 +417,7 @@ def _loop(inst: FMUInstance, ctrl: Any, names: Sequence[str], rec: Recording, re
     tele = [rec.channels[n] for n in ctrl.telemetry]
     tele_values = ctrl.telemetry_values
     read, write, do_step, step = rd.read, wr.write, inst.do_step, ctrl.step
+    isfinite = np.isfinite
     hold_steps = int(round(hold_s / dt))
     done_at = -1
 
@@ -417,6 +441,8 @@ def _loop(inst: FMUInstance, ctrl: Any, names: Sequence[str], rec: Recording, re
             sample(k, t)
         u = step(*[a[k] for a in args])
         QC[k] = u
+        if not isfinite(QC[k]).all():
+            raise _nonfinite_setpoint(QC[k], t)
         u_v[:] = QC[k]
         if tele:
             record_telemetry(k)

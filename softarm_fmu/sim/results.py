@@ -17,12 +17,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..outdir import json_safe, staged_dir
 from ..variables import ACTUATORS
 
 if TYPE_CHECKING:  # pragma: no cover
     from .run import RunOutcome
 
-__all__ = ["write_outputs", "json_default", "trajectory_table"]
+__all__ = ["write_outputs", "json_default", "trajectory_table", "RUN_FILES", "write_json"]
+
+#: The files a run writes into its folder.
+RUN_FILES = frozenset({"metrics.json", "trajectory.csv", "snapshots.png", "actuators.png", "timeseries.png"})
 
 
 def _goals_arrays(scenario: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -78,35 +82,50 @@ def trajectory_table(o: "RunOutcome") -> tuple[list[str], np.ndarray]:
 
 
 def write_outputs(o: "RunOutcome", out: str | Path, plots: bool = True) -> list[Path]:
-    """Write ``metrics.json``, ``trajectory.csv`` and (optionally) the pictures into ``out``."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    files: list[Path] = []
-    names, data = trajectory_table(o)
-    p = out / "trajectory.csv"
-    np.savetxt(p, data, delimiter=",", header=",".join(names), comments="", fmt="%.10g")
-    files.append(p)
-    rec = o.result.rec
-    if plots and rec.n and o.result.plant is not None:
-        from ..evaluation import plots as pl
+    """Write ``metrics.json``, ``trajectory.csv`` and (optionally) the pictures; replace ``out`` by them.
 
-        goals, _ = _goals_arrays(o.scenario)
-        title = f"{o.scenario.name}: {o.controller.upper()} (FMI {o.metrics.get('fmi_version')})"
-        reach = [int(round(t / o.result.dt)) for t in (o.metrics.get("time_to_goals_s") or []) if t is not None]
-        files.append(pl.plot_snapshots(rec, o.scenario.obstacles, goals, o.result.plant.r, out / "snapshots.png",
-                                       title=title, extra_indices=reach))
-        files.append(pl.plot_actuators(rec, o.result.plant.q_min, o.result.plant.q_max, out / "actuators.png",
-                                       title=title + ": actuators against their limits"))
-        gi = rec.channels.get("goal_index")
-        files.append(pl.plot_timeseries(rec, goals, gi if gi is not None and np.all(gi[:-1] >= 0)
-                                        else np.zeros(rec.n, dtype=int), o.d_tip, o.d_body, o.result.dt,
-                                        float(o.gains.r_gl), out / "timeseries.png", title=title))
-    m = dict(o.metrics)
-    m["outputs"] = [str(f) for f in files] + [str(out / "metrics.json")]
-    p = out / "metrics.json"
-    p.write_text(json.dumps(m, indent=2, default=json_default) + "\n")
-    files.append(p)
-    return files
+    The files are written into a temporary folder beside ``out`` that then takes the place
+    of ``out`` as a whole (:func:`softarm_fmu.outdir.staged_dir`), so no file of an earlier
+    result (a picture after ``--no-plots``) remains beside the new ones, and an interrupt
+    while writing leaves the old folder as it was.  ``metrics.json`` has ``"complete"``
+    (``false`` for the recorded part of a run that ended early) and non-finite numbers as
+    ``null`` (strict JSON) and ``outputs``, the names of the files in its folder.  Returns the paths as they are after the replacement.
+    """
+    out = Path(out)
+    files: list[str] = []
+    with staged_dir(out) as stage:
+        names, data = trajectory_table(o)
+        np.savetxt(stage / "trajectory.csv", data, delimiter=",", header=",".join(names), comments="",
+                   fmt="%.10g")
+        files.append("trajectory.csv")
+        rec = o.result.rec
+        if plots and rec.n and o.result.plant is not None:
+            from ..evaluation import plots as pl
+
+            goals, _ = _goals_arrays(o.scenario)
+            title = f"{o.scenario.name}: {o.controller.upper()} (FMI {o.metrics.get('fmi_version')})"
+            reach = [int(round(t / o.result.dt)) for t in (o.metrics.get("time_to_goals_s") or []) if t is not None]
+            pl.plot_snapshots(rec, o.scenario.obstacles, goals, o.result.plant.r, stage / "snapshots.png",
+                              title=title, extra_indices=reach)
+            pl.plot_actuators(rec, o.result.plant.q_min, o.result.plant.q_max, stage / "actuators.png",
+                              title=title + ": actuators against their limits")
+            gi = rec.channels.get("goal_index")
+            pl.plot_timeseries(rec, goals, gi if gi is not None and np.all(gi[:-1] >= 0)
+                               else np.zeros(rec.n, dtype=int), o.d_tip, o.d_body, o.result.dt,
+                               float(o.gains.r_gl), stage / "timeseries.png", title=title)
+            files += ["snapshots.png", "actuators.png", "timeseries.png"]
+        files.append("metrics.json")
+        m = dict(o.metrics)
+        m.setdefault("complete", o.result.error is None)
+        m["outputs"] = list(files)  # names in the folder of metrics.json (it may be moved)
+        write_json(stage / "metrics.json", m)
+    return [out / f for f in files]
+
+
+def write_json(path: str | Path, obj: Any, indent: int = 2) -> None:
+    """Strict JSON: numpy values as Python ones, NaN and infinities as ``null``."""
+    Path(path).write_text(json.dumps(json_safe(obj), indent=indent, allow_nan=False,
+                                     default=json_default) + "\n")
 
 
 def json_default(x: Any) -> Any:

@@ -39,8 +39,9 @@ from ..evaluation.metrics import clearances, compute_metrics
 from ..fmi import FMUFile, load_fmu
 from ..world.scenario import DEFAULT_TOLERANCE
 from .cosim import CosimResult, simulate
-from .params import PLANT_PREFIX, parse_params
-from .results import write_outputs
+from .params import PLANT_PREFIX, check_plant_parameters, parse_params
+from .results import RUN_FILES, write_outputs
+from ..outdir import check_out_dir
 
 __all__ = ["RunOutcome", "parse_params", "run_scenario", "execute", "write_outputs", "goals_arrays"]
 
@@ -139,7 +140,7 @@ def execute(
     if ideal:
         plant_params["tau"] = 0.0
     plant_params.update(plant)
-    f.resolve_parameters(plant_params)  # fail on a bad name/value before running anything
+    check_plant_parameters(f, plant_params)  # fail on a bad name/value before running anything
     factory = make_controller or _default_controller_factory(controller, gains, sc)
     extra = {
         "fmi_version": f.fmi_version,
@@ -147,15 +148,23 @@ def execute(
         "ideal": bool(ideal),
         "params": {**{k: v for k, v in gain_over.items()}, **{PLANT_PREFIX + k: v for k, v in plant.items()}},
         "error": None,
+        "complete": True,
     }
     try:
         res = simulate(f, sc.q_start, float(sc.duration), float(gains.dt), factory, plant_params,
                        stop_when_done=stop_when_done, progress=progress,
                        instance_name=f"{sc.name}-{controller}")
     except RunIncomplete as exc:
+        cause = exc.__cause__
+        msg = str(exc)
+        if getattr(cause, "nonfinite_setpoint", False) and extra["params"]:
+            # name what was set: one of these made the controller's arithmetic overflow
+            msg += "; values set: " + ", ".join(f"{k}={v}" for k, v in extra["params"].items())
+            exc.partial.error = (exc.partial.error or "") + msg[len(str(exc)):]
         extra["error"] = exc.partial.error
+        extra["complete"] = False
         outcome = _outcome(exc.partial, sc, gains, controller, extra)
-        raise type(exc)(str(exc), outcome) from exc.__cause__
+        raise type(exc)(msg, outcome) from cause
     return _outcome(res, sc, gains, controller, extra)
 
 
@@ -168,6 +177,7 @@ def _outcome(res: CosimResult, sc: Any, gains: Any, controller: str, extra: dict
         m = {"scenario": sc.name, "controller": controller, "steps": res.steps,
              "wall_time_s": res.wall_time_s, **extra}
         return RunOutcome(m, res, sc, gains, controller)
+    extra = {**extra, "plant_values": dict(res.plant_values)}  # as the FMU holds them
     dist = clearances(rec, sd, plant.r) if sd is not None else None
     m = compute_metrics(
         rec, res.dt, goals, tol, scenario=sc.name, controller=controller, r=plant.r, l0=plant.l0,
@@ -210,11 +220,21 @@ def run_scenario(
     out : path, optional
         Folder for ``metrics.json``, ``trajectory.csv`` and pictures (nothing written if ``None``).
 
+    ``out`` is checked before the run (:func:`softarm_fmu.outdir.check_out_dir`) and replaced
+    as a whole when the files are written (:func:`write_outputs`): the old complete result
+    or the new one, never a mix.  A run that ends early (an error, Ctrl-C) replaces it by
+    its recorded part (``metrics.json`` with ``"complete": false`` and ``error``,
+    ``trajectory.csv``; no pictures).
+
     Raises
     ------
-    ParameterError, ScenarioError, FMUError
+    ParameterError, ScenarioError, FMUError, OutputError
         On bad inputs or an FMU failure (then the recorded part is written to ``out`` first).
+    RunIncomplete
+        The run ended early (:class:`~softarm_fmu.errors.RunInterrupted` for Ctrl-C).
     """
+    if out is not None:
+        check_out_dir(out, allowed=RUN_FILES)
     try:
         o = execute(scenario, controller, fmi, params, ideal, fmu, progress=progress)
     except RunIncomplete as exc:
