@@ -28,6 +28,7 @@ import csv
 import json
 import math
 import numbers
+import sys
 import time
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -35,7 +36,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from ..evaluation.environments import environment_dict, generate, resolve_spec
-from ..errors import ParameterError, SoftArmError
+from ..errors import ParameterError, RunInterrupted, SoftArmError
 from ..controller.gains import Gains
 from ..evaluation.metrics import STALL_SPEED_M_S, STALL_TIME_S, wilson_interval
 
@@ -73,6 +74,24 @@ def _init_worker(fmu_path: str, params: list[str]) -> None:
 
     _WORKER["fmu"] = load_fmu(fmu_path)
     _WORKER["params"] = params
+
+
+def _init_pool_worker(fmu_path: str, params: list[str]) -> None:
+    """Initializer of a pool process: Ctrl-C is the parent's to handle (it stops the pool),
+    and the extracted FMU is removed when the process ends, whichever way."""
+    import atexit
+    import signal
+
+    from ..fmi.extract import remove_extracted
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # a pool process ends by os._exit() (no atexit) or by SIGTERM from terminate();
+    # multiprocessing's finalizers run on the first way, the extract module's handler on the second
+    from multiprocessing import util
+
+    util.Finalize(None, remove_extracted, exitpriority=100)
+    atexit.register(remove_extracted)
+    _init_worker(fmu_path, params)
 
 
 def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
@@ -198,6 +217,8 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
     try:
         outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"])
         m = dict(outcome.metrics)
+    except RunInterrupted:
+        raise  # Ctrl-C stops the bench, it is not a failed run
     except SoftArmError as exc:
         outcome = getattr(exc, "outcome", None)
         m = dict(outcome.metrics) if outcome is not None else {}
@@ -331,6 +352,14 @@ def format_summary(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def effective_workers(workers: int, runs: int) -> int:
+    """Processes a bench uses: ``min(workers, runs, CPUs)`` (at least 1)."""
+    import os
+
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(int(workers), int(runs), cpus))
+
+
 def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (), workers: int = 1,
               progress: bool = True, controllers: Sequence[str] = CONTROLLERS,
               duration: float | None = None, distribution: str = "paper",
@@ -339,8 +368,10 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
 
     ``reference=True`` adds a :data:`REFERENCE` run per seed (MFI, obstacles
     removed: is the goal reachable at all?).  ``workers > 1`` runs them in a
-    pool of spawned processes, each loading the FMU once; the rows do not
-    depend on the number of workers.
+    pool of spawned processes (:func:`effective_workers`: no more than runs or
+    CPUs), each loading the FMU once; the rows do not depend on the number of
+    workers.  Ctrl-C in the parent stops the pool (the workers ignore SIGINT and
+    are terminated) and propagates as ``KeyboardInterrupt``.
 
     Raises
     ------
@@ -376,11 +407,19 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
             import multiprocessing as mp
 
             ctx = mp.get_context("spawn")
-            with ctx.Pool(workers, initializer=_init_worker, initargs=(str(fmu), list(params))) as pool:
+            pool = ctx.Pool(effective_workers(workers, len(tasks)), initializer=_init_pool_worker,
+                            initargs=(str(fmu), list(params)))
+            try:
                 for row in pool.imap_unordered(run_one, tasks, chunksize=1):
                     rows.append(row)
                     if bar is not None:
                         bar.update(1)
+                pool.close()  # the workers end normally and remove their extracted FMU
+            except BaseException:
+                pool.terminate()  # Ctrl-C or an error: stop the workers now (SIGTERM cleans up)
+                raise
+            finally:
+                pool.join()
     finally:
         if bar is not None:
             bar.close()
@@ -389,28 +428,41 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     return rows
 
 
+#: The files a bench writes into its folder.
+BENCH_FILES = frozenset({"environments.json", "runs.csv", "summary.json"})
+
+
 def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (), workers: int = 1,
                  fmi: int = 2, distribution: str = "paper", progress: bool = True, dask: Any = None) -> dict[str, Any]:
     """Run seeds ``0..n-1`` (both controllers and the reference) and write the three files into ``out``.
 
+    ``out`` is checked first and replaced as a whole once all three files are written
+    (:func:`softarm_fmu.outdir.staged_dir`): an interrupted or failed bench leaves it as it was.
     Returns the summary (also written as ``summary.json``).
     """
-    out.mkdir(parents=True, exist_ok=True)
+    from ..outdir import check_out_dir, json_safe, staged_dir
+
+    out = Path(out)
+    check_out_dir(out, allowed=BENCH_FILES)
     seeds = range(n)
-    envs = []
-    for s in seeds:
-        e = generate(s, distribution)
-        envs.append({"seed": s, "distribution": e.distribution, "kinds": list(e.kinds),
-                     "scenario": environment_dict(e.scenario)})
-    (out / "environments.json").write_text(json.dumps(envs, indent=1) + "\n")
-    t0 = time.perf_counter()
-    rows = run_bench(seeds, fmu, params, workers, progress=progress, distribution=distribution, reference=True, dask=dask)
-    wall = time.perf_counter() - t0
-    write_csv(rows, out / "runs.csv")
-    summary = summarise(rows)
-    summary.update(seeds=n, distribution=distribution, workers=workers, fmi=int(fmi), params=list(params),
-                   wall_time_s=wall, steps_total=int(sum(int(r.get("steps") or 0) for r in rows)))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    with staged_dir(out) as stage:
+        envs = []
+        for s in seeds:
+            e = generate(s, distribution)
+            envs.append({"seed": s, "distribution": e.distribution, "kinds": list(e.kinds),
+                         "scenario": environment_dict(e.scenario)})
+        (stage / "environments.json").write_text(json.dumps(json_safe(envs), indent=1, allow_nan=False) + "\n")
+        t0 = time.perf_counter()
+        rows = run_bench(seeds, fmu, params, workers, progress=progress, distribution=distribution,
+                         reference=True, dask=dask)
+        wall = time.perf_counter() - t0
+        write_csv(rows, stage / "runs.csv")
+        summary = summarise(rows)
+        summary.update(seeds=n, distribution=distribution, workers=workers,
+                       workers_used=1 if workers <= 1 else effective_workers(workers, len(rows)),
+                       fmi=int(fmi), params=list(params), wall_time_s=wall,
+                       steps_total=int(sum(int(r.get("steps") or 0) for r in rows)))
+        (stage / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     return summary
 
 
@@ -419,6 +471,8 @@ def cli_bench(args: argparse.Namespace) -> int:
     from ..fmu.build import build_fmu
     from ..fmi import load_fmu
     from ..controller.gains import gains_from_overrides
+    from ..outdir import check_out_dir
+    from ..sim.params import check_plant_parameters
     from ..sim.run import parse_params
 
     n = int(args.seeds)
@@ -433,12 +487,21 @@ def cli_bench(args: argparse.Namespace) -> int:
     g, plant = parse_params(params)
     gains_from_overrides(g)  # fail early on a bad gain
     fmu = build_fmu(int(args.fmi))
-    load_fmu(fmu).resolve_parameters(plant)  # and on a bad plant parameter
+    check_plant_parameters(load_fmu(fmu), plant)  # and on a bad plant parameter (name, value, range)
     out = Path(args.out) if getattr(args, "out", None) else Path("out") / "bench"
+    check_out_dir(out, allowed=BENCH_FILES)
+    requested, workers = workers, (1 if workers <= 1 else effective_workers(workers, 3 * n))
+    if workers != requested:
+        print(f"workers: {requested} requested, using {workers} (no more than the {3 * n} runs "
+              f"or the {effective_workers(10**9, 10**9)} CPUs)")
     from .executors import dask_options
 
-    summary = bench_to_dir(n, out, fmu, params, workers, int(args.fmi), distribution,
-                           dask=dask_options(args))  # --dask / --scheduler, else None
+    try:
+        summary = bench_to_dir(n, out, fmu, params, workers, int(args.fmi), distribution,
+                               progress=sys.stderr.isatty(),  # a bar only for a person watching
+                               dask=dask_options(args))  # --dask / --scheduler, else None
+    except (KeyboardInterrupt, RunInterrupted):
+        raise RunInterrupted(f"the workers were stopped; {out} is as it was", None) from None
     print(f"environments: {distribution} distribution, seeds 0-{n - 1}")
     print(format_summary(summary))
     print(f"{3 * n} runs, {summary['steps_total']} steps in {summary['wall_time_s']:.1f} s "
