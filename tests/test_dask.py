@@ -156,6 +156,12 @@ def test_dask_options_are_checked() -> None:
         DaskOptions(workers=0)
 
 
+def test_an_unreachable_scheduler_is_a_parameter_error(fmu_paths) -> None:
+    with pytest.raises(executors.ParameterError, match=r"--scheduler tcp://127.0.0.1:1: cannot connect"):
+        bench.run_bench([0], fmu_paths[2], progress=False, duration=1.0,
+                        dask=DaskOptions(scheduler="tcp://127.0.0.1:1", connect_timeout=2.0))
+
+
 def test_without_dask_asking_for_it_is_a_parameter_error(monkeypatch) -> None:
     import builtins
 

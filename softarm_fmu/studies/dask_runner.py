@@ -22,6 +22,7 @@ from typing import Any, Callable, Sequence
 
 from distributed import Client, WorkerPlugin, as_completed
 
+from ..errors import ParameterError
 from .executors import DaskOptions, ErrorRowFn, InitFn, TaskFn, _bar, _ensure_init, call_task
 
 __all__ = ["FMUPlugin", "run_dask", "worker_fmu_files"]
@@ -107,7 +108,10 @@ def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], in
         if opts.client is not None:
             client = opts.client
         elif opts.scheduler is not None:
-            client = Client(opts.scheduler, timeout="30s")
+            try:
+                client = Client(opts.scheduler, timeout=f"{float(opts.connect_timeout)}s")
+            except (OSError, TimeoutError) as exc:  # the address the user gave: one line, exit 2
+                raise ParameterError(f"--scheduler {opts.scheduler}: cannot connect ({exc})") from None
         else:
             cluster = _local_cluster(opts)
             client = Client(cluster)

@@ -77,13 +77,15 @@ class DaskOptions:
     ``workers`` is the number of LocalCluster worker processes (ignored with
     ``scheduler`` or ``client``); ``retries`` is passed to ``Client.submit``;
     ``allowed_failures`` is how often a task may be running on a worker that dies
-    before the cluster gives up on it (the LocalCluster's scheduler only).
+    before the cluster gives up on it (the LocalCluster's scheduler only);
+    ``connect_timeout`` [s] bounds the wait for ``scheduler`` (then a :class:`ParameterError`).
     """
 
     scheduler: str | None = None
     workers: int = 2
     retries: int = 3
     allowed_failures: int = 5
+    connect_timeout: float = 30.0
     client: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
