@@ -97,6 +97,22 @@ LO_MIN = 0.05
 RHO_MIN = 1e-4
 #: Cap of |F_e| in units of the speed controller's full pull K_v v_d.
 EFP_CAP = 4.0
+#: Sensitivity variants of :func:`mfi_turn` (the project's first): the artificial current
+#: of eq. 12 as printed or normalised, and the head-on rule.
+MFI_CURRENTS: tuple[str, ...] = ("eq12", "unit")
+HEAD_ON_RULES: tuple[str, ...] = ("project", "author")
+#: ``head_on="author"``: below this |l_o| the current of eq. 12 is not used (the first
+#: author's public code, ``epsilon_current``).
+AUTHOR_EPS_CURRENT = 3e-6
+
+
+class CurrentMemory:
+    """``head_on="author"``: the last current :func:`mfi_turn` used (``None`` before the first)."""
+
+    __slots__ = ("last",)
+
+    def __init__(self) -> None:
+        self.last: Vec3 | None = None
 
 
 def clearance(rho: float, radius: float, r_l: float) -> float:
@@ -214,7 +230,8 @@ def mfi_force(r_o: Sequence[float] | None, xdot: Sequence[float], r_g: Sequence[
 
 def mfi_turn(r_o: Sequence[float] | None, xdot: Sequence[float], r_g: Sequence[float],
              c: float, r_l: float, dt: float, approach_only: bool = True,
-             radius: float = 0.0) -> Vec3:
+             radius: float = 0.0, current: str = "eq12", head_on: str = "project",
+             memory: CurrentMemory | None = None) -> Vec3:
     """``xdot`` after one step ``dt`` of eq. 13, integrated exactly.
 
     ``F_o`` is perpendicular to ``xdot``: it turns the direction of motion
@@ -248,6 +265,16 @@ def mfi_turn(r_o: Sequence[float] | None, xdot: Sequence[float], r_g: Sequence[f
     only the jump on entering ``r_l`` remains.  Measured on the fig5/fig6
     layouts it reaches the goals sooner with lower jerk and the same
     clearances.  ``approach_only=False`` gives eq. 13 as printed.
+
+    Sensitivity variants (the defaults are the project's, bit for bit):
+
+    * ``current="unit"``: the current normalised, ``l_o/|l_o|`` (the first author's
+      public code) instead of eq. 12's ``l_o``.  The turn rate is then
+      ``c sin(d) / |r_o|`` and the closed form ``tan(d/2)`` decaying by ``exp(-c dt/|r_o|)``.
+    * ``head_on="author"``: instead of the head-on cone, the rule of the author's code:
+      a current shorter than :data:`AUTHOR_EPS_CURRENT` is replaced by the last one used
+      (kept in ``memory``, required; its length stands for ``cos d`` as the cone's does),
+      and before any current exists the field is zero.
     """
     if r_o is None:
         return (xdot[0], xdot[1], xdot[2])
@@ -259,7 +286,9 @@ def mfi_turn(r_o: Sequence[float] | None, xdot: Sequence[float], r_g: Sequence[f
         return (xdot[0], xdot[1], xdot[2])
     l_a = (xdot[0] / v, xdot[1] / v, xdot[2] / v)
     n = (r_o[0] / rho, r_o[1] / rho, r_o[2] / rho)
-    lo = magnetic_current(l_a, r_o, r_g)
+    lo = magnetic_current(l_a, r_o, r_g) if head_on == "project" else _author_current(l_a, r_o, memory, head_on)
+    if lo is None:  # head_on="author": no current yet, no field
+        return (xdot[0], xdot[1], xdot[2])
     m = math.sqrt(lo[0] * lo[0] + lo[1] * lo[1] + lo[2] * lo[2])
     if m == 0.0:  # moving straight away from the surface: eq. 13 vanishes
         return (xdot[0], xdot[1], xdot[2])
@@ -267,10 +296,31 @@ def mfi_turn(r_o: Sequence[float] | None, xdot: Sequence[float], r_g: Sequence[f
     s = l_a[0] * n[0] + l_a[1] * n[1] + l_a[2] * n[2]
     cd = min(m, 1.0)
     sd = math.copysign(math.sqrt(max(0.0, 1.0 - cd * cd)), s)
-    sd *= math.exp(-c * dt / clearance(rho, radius, r_l))
+    if current == "eq12":
+        sd *= math.exp(-c * dt / clearance(rho, radius, r_l))
+    elif current == "unit":  # d' = -c sin(d) / |r_o|, so tan(d/2) decays
+        dn = 2.0 * math.atan(math.tan(0.5 * math.atan2(sd, cd)) * math.exp(-c * dt / clearance(rho, radius, r_l)))
+        cd, sd = math.cos(dn), math.sin(dn)
+    else:
+        raise ParameterError(f"mfi current {current!r}: expected one of {list(MFI_CURRENTS)}")
     k = v / math.sqrt(cd * cd + sd * sd)
     a, b = k * cd, k * sd
     return (a * t[0] + b * n[0], a * t[1] + b * n[1], a * t[2] + b * n[2])
+
+
+def _author_current(l_a: Vec3, r_o: Sequence[float], memory: CurrentMemory | None,
+                    head_on: str = "author") -> Vec3 | None:
+    """``head_on="author"``: eq. 12's current, else the last one used, else ``None``."""
+    if memory is None:
+        raise ParameterError('head_on="author" needs a CurrentMemory')
+    if head_on != "author":
+        raise ParameterError(f"head-on rule {head_on!r}: expected one of {list(HEAD_ON_RULES)}")
+    rr = r_o[0] * r_o[0] + r_o[1] * r_o[1] + r_o[2] * r_o[2]
+    k = (l_a[0] * r_o[0] + l_a[1] * r_o[1] + l_a[2] * r_o[2]) / rr
+    lo = (l_a[0] - k * r_o[0], l_a[1] - k * r_o[1], l_a[2] - k * r_o[2])
+    if math.sqrt(lo[0] * lo[0] + lo[1] * lo[1] + lo[2] * lo[2]) >= AUTHOR_EPS_CURRENT:
+        memory.last = lo
+    return memory.last
 
 
 def efp_force(r_o: Sequence[float] | None, c_e: float, r_l: float,

@@ -15,7 +15,7 @@ from typing import Any, Literal, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .avoidance import EFP_CAP, efp_force, mfi_turn
+from .avoidance import EFP_CAP, HEAD_ON_RULES, MFI_CURRENTS, CurrentMemory, efp_force, mfi_turn
 from .body import TIP_END, BodyReading, BodySensor, guarded_correction, jacobian_at
 from ..errors import ParameterError, ScenarioError
 from .gains import Gains
@@ -139,6 +139,14 @@ class Controller:
         The body's view of the obstacles (body mode); default a
         :class:`~softarm_fmu.controller.body.BodySensor` over the tip sensor's
         obstacles with its range.
+    mfi_current : {"eq12", "unit"}
+        MFI's artificial current: eq. 12 as printed (default) or normalised (the first
+        author's public code); every MFI field of the controller uses it
+        (:func:`~softarm_fmu.controller.avoidance.mfi_turn`).  A sensitivity variant.
+    head_on : {"project", "author"}
+        The head-on rule of the tip's MFI field: the project's cone (default) or the
+        author's code's (reuse the last current, no field before one exists).  Body
+        readings keep the project's rule.  A sensitivity variant.
 
     Notes
     -----
@@ -189,9 +197,14 @@ class Controller:
 
     def __init__(self, gains: Gains, plant: PlantInfo, goals: Sequence[Goal], sensor: Sensor,
                  kind: Literal["mfi", "efp"] = "mfi", clearance_radius: float | None = None,
-                 avoidance: Literal["tip", "body"] = "tip", body_sensor: BodySensor | None = None) -> None:
+                 avoidance: Literal["tip", "body"] = "tip", body_sensor: BodySensor | None = None,
+                 mfi_current: str = "eq12", head_on: str = "project") -> None:
         if kind not in ("mfi", "efp"):
             raise ParameterError(f"controller kind must be 'mfi' or 'efp', got {kind!r}")
+        if mfi_current not in MFI_CURRENTS or head_on not in HEAD_ON_RULES:
+            raise ParameterError(f"mfi_current {mfi_current!r} / head_on {head_on!r}: expected one of "
+                                 f"{list(MFI_CURRENTS)} / {list(HEAD_ON_RULES)}")
+        self.mfi_current, self.head_on = mfi_current, head_on
         if avoidance not in AVOIDANCE_MODES:
             raise ParameterError(f"avoidance must be one of {list(AVOIDANCE_MODES)}, got {avoidance!r}")
         self.avoidance = avoidance
@@ -253,6 +266,7 @@ class Controller:
         self._body_active: list[BodyReading] = []
         self._body_alpha = 1.0
         self._targets = TargetState()
+        self._memory = CurrentMemory()
         self._k = 0
         self.goal_index = 0
         self.goals_reached_at: list[float | None] = [None] * len(self.goals)
@@ -386,7 +400,8 @@ class Controller:
             if self.kind == "mfi":
                 # F_o dt = mfi_turn(xdot + F_tg dt) - (xdot + F_tg dt)
                 xd[0], xd[1], xd[2] = mfi_turn(r_o, xd, r_g, g.c, g.r_l, dt,
-                                               radius=self.clearance_radius)
+                                               radius=self.clearance_radius, current=self.mfi_current,
+                                               head_on=self.head_on, memory=self._memory)
             else:
                 Fa = efp_force(r_o, g.c_e, g.r_l, self._efp_cap, radius=self.clearance_radius)
                 xd[0] += Fa[0] * dt
@@ -452,7 +467,8 @@ class Controller:
                 continue
             w = (sig - DISTAL) / (1.0 - DISTAL)
             if self.kind == "mfi":
-                xd[0], xd[1], xd[2] = mfi_turn(rd.r_o, xd, r_g, w * g.c, g.r_l, dt, radius=self.clearance_radius)
+                xd[0], xd[1], xd[2] = mfi_turn(rd.r_o, xd, r_g, w * g.c, g.r_l, dt, radius=self.clearance_radius,
+                                               current=self.mfi_current)
             else:
                 Fa = efp_force(rd.r_o, g.c_e, g.r_l, self._efp_cap, radius=self.clearance_radius)
                 xd[0] += w * Fa[0] * dt
@@ -477,7 +493,8 @@ class Controller:
             Ji = jacobian_at(J_body, rd.s / length if length > 0 else 0.0)
             v = Ji @ q0
             if self.kind == "mfi":
-                v2 = mfi_turn(rd.r_o, v.tolist(), r_g, g.c, g.r_l, dt, radius=self.clearance_radius)
+                v2 = mfi_turn(rd.r_o, v.tolist(), r_g, g.c, g.r_l, dt, radius=self.clearance_radius,
+                              current=self.mfi_current)
                 e = np.asarray(v2) - v
             else:
                 e = np.asarray(efp_force(rd.r_o, g.c_e, g.r_l, self._efp_cap, radius=self.clearance_radius)) * dt
