@@ -166,13 +166,14 @@ class _NaNController(ControllerBase):
 
 
 def test_fmu_error_mid_run_writes_the_recorded_part(fmu_paths, tiny: Path, tmp_path: Path, monkeypatch) -> None:
-    monkeypatch.setattr(runner, "_default_controller_factory", lambda kind, gains, sc: lambda p: _NaNController())
+    monkeypatch.setattr(runner, "_default_controller_factory", lambda kind, gains, sc, *rest: lambda p: _NaNController())
     out = tmp_path / "partial"
     with pytest.raises(RunIncomplete, match=r"q_cmd\[4\]") as ei:
         runner.run_scenario(tiny, "mfi", fmu=fmu_paths[2], out=out)
-    assert isinstance(ei.value.__cause__, FMUError) and ei.value.partial.result.steps == 19
+    # the master stops the NaN before the FMU sees it and blames the controller
+    assert isinstance(ei.value.__cause__, ParameterError) and ei.value.partial.result.steps == 19
     m = json.loads((out / "metrics.json").read_text())
-    assert m["error"].startswith("FMUError") and m["steps"] == 19
+    assert m["error"].startswith("ParameterError") and m["steps"] == 19 and m["complete"] is False
     traj = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     assert traj.shape[0] == 20 and np.all(np.isfinite(traj[:, 13:16]))
 

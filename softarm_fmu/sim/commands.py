@@ -83,6 +83,11 @@ def cli_run(args: argparse.Namespace) -> int:
         m = run_scenario(sc, args.controller, int(args.fmi), args.param, args.ideal, fmu, out,
                          plots=not args.no_plots, progress=sys.stderr.isatty())
     except RunIncomplete as exc:
+        if exc.partial.result.rec.n == 0:
+            kept = f"nothing was recorded; {out} is as it was"
+            if isinstance(exc, RunInterrupted):
+                raise RunInterrupted(f"before the first step; {kept}", exc.partial) from None
+            raise RunIncomplete(f"{exc}; {kept}", exc.partial) from exc.__cause__
         kept = (f"the recorded part ({exc.partial.result.steps} steps, metrics.json with \"complete\": false, "
                 f"trajectory.csv) is the result in {out}")
         if isinstance(exc, RunInterrupted):

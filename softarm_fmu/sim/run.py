@@ -238,7 +238,7 @@ def run_scenario(
     try:
         o = execute(scenario, controller, fmi, params, ideal, fmu, progress=progress)
     except RunIncomplete as exc:
-        if out is not None:
+        if out is not None and exc.partial.result.rec.n > 0:  # nothing recorded: out stays as it was
             write_outputs(exc.partial, out, plots=False)
         raise
     if out is not None:
