@@ -49,8 +49,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--fmi", choices=["2", "3", "all"], default="all", help="FMI version (default: all)")
     p.add_argument("--out", default=None, help="output folder (default: build/fmu)")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    p.add_argument("--model", choices=("all", "SoftArm", "SoftArmNav"), default="all",
-                   help="the plant SoftArm, the controller FMU SoftArmNav, or both (default)")
+    p.add_argument("--model", choices=("all", "SoftArm", "SoftArmNav", "SoftArmSupply"), default="all",
+                   help="the plant SoftArm, the controller FMU SoftArmNav, the pneumatic supply SoftArmSupply, "
+                        "or all three (default)")
     p.set_defaults(func=_lazy("softarm_fmu.fmu.build:cli_build"))
 
     p = sub.add_parser("validate", help="check FMUs with fmpy validate, fmutool -check and libcosimpy")

@@ -447,15 +447,18 @@ def cli_build(args: argparse.Namespace) -> int:
     """``softarm build``: build the requested FMU(s) and print one path per line.
 
     ``args.model``: ``"SoftArm"`` (the plant; the default when the namespace has no
-    ``model``), ``"SoftArmNav"`` (the controller FMU, :mod:`.nav_build`) or ``"all"``
-    (the command line's default: plant, then controller, per FMI version).
+    ``model``), ``"SoftArmNav"`` (the controller FMU, :mod:`.nav_build`),
+    ``"SoftArmSupply"`` (the pneumatic supply, :mod:`.supply_build`) or ``"all"`` (the
+    command line's default: plant, controller, supply, per FMI version).
     """
     from .nav_build import build_nav_fmu
+    from .supply_build import build_supply_fmu
 
     which = getattr(args, "fmi", "all") or "all"
     versions = (2, 3) if which == "all" else (fmi_major(which),)
     model = getattr(args, "model", None) or md.MODEL_IDENTIFIER
-    builders = {"SoftArm": [build_fmu], "SoftArmNav": [build_nav_fmu], "all": [build_fmu, build_nav_fmu]}
+    builders = {"SoftArm": [build_fmu], "SoftArmNav": [build_nav_fmu], "SoftArmSupply": [build_supply_fmu],
+                "all": [build_fmu, build_nav_fmu, build_supply_fmu]}
     if model not in builders:
         raise BuildError(f"unknown model {model!r}; expected one of {list(builders)}")
     for v in versions:

@@ -172,8 +172,15 @@ def _model_identifier(fmu: str | Path) -> str:
     return "" if cs is None else str(cs.get("modelIdentifier", ""))
 
 
+#: SoftArmSupply's libcosim run: a pressure set-point step (through the valve's flow limit);
+#: the delivered pressure ``p`` is compared with fmpy's.
+SUPPLY_COSIM_INPUTS: dict[str, float] = {"p_set": 2.0e5}
+
+
 def _run_profile(fmu: str | Path, fmi_version: int) -> tuple[str, list[str], dict[str, float]]:
     """(compared output, its FMI names, FMI 2.0 start values) of the libcosim / fmpy runs of ``fmu``."""
+    if _model_identifier(fmu) == "SoftArmSupply":
+        return "p", ["p"], dict(SUPPLY_COSIM_INPUTS)
     if _model_identifier(fmu) == "SoftArmNav":
         from .nav_variables import by_name as nav_var
 
@@ -252,7 +259,8 @@ def fmpy_cosim_x_tip(fmu: str | Path, steps: int = COSIM_STEPS, step: float = CO
     last = res[-1]
     if version == 2:
         return [float(last[n]) for n in names]
-    return [float(x) for x in last[label]]
+    val = last[label]
+    return [float(x) for x in (val if getattr(val, "ndim", 0) else [val])]
 
 
 def _child_main(fmu: str, out: str) -> None:  # pragma: no cover - runs in the child process
@@ -310,7 +318,8 @@ CHECKS = (check_fmpy, check_fmutool, check_libcosim)
 
 
 def iter_verdicts(fmus: Sequence[str | Path]) -> Iterator[Verdict]:
-    """Run every tool on every FMU (building both SoftArm FMUs when ``fmus`` is empty).
+    """Run every tool on every FMU (building the six FMUs -- SoftArm, SoftArmNav, SoftArmSupply,
+    FMI 2.0 and 3.0 -- when ``fmus`` is empty).
 
     Raises
     ------
@@ -321,8 +330,10 @@ def iter_verdicts(fmus: Sequence[str | Path]) -> Iterator[Verdict]:
     if not paths:
         from .build import build_fmu
         from .nav_build import build_nav_fmu
+        from .supply_build import build_supply_fmu
 
-        paths = [build_fmu(2), build_fmu(3), build_nav_fmu(2), build_nav_fmu(3)]
+        paths = [build_fmu(2), build_fmu(3), build_nav_fmu(2), build_nav_fmu(3), build_supply_fmu(2),
+                 build_supply_fmu(3)]
     for p in paths:
         if not p.is_file():
             raise SoftArmError(f"FMU {str(p)!r} does not exist; expected a .fmu file")

@@ -1,6 +1,7 @@
 /*
- * fmi2Functions.c - FMI 2.0 Co-Simulation interface of SoftArmNav, a thin
- * adapter over nav_fmu.c.  Model Exchange, FMU state, directional
+ * fmi2Functions.c - FMI 2.0 Co-Simulation interface shared by the project's
+ * Co-Simulation-only FMUs (SoftArmNav, SoftArmSupply): a thin adapter over
+ * cs_fmu.c and the model's CS_MODEL.  Model Exchange, FMU state, directional
  * derivatives and input derivatives are not provided (they return fmi2Error
  * with a message); every function the FMI 2.0 headers declare is exported.
  */
@@ -8,20 +9,22 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "nav_fmu.h"
+#include "cs_fmu.h"
 
-#define FMI2_MAGIC 0x3256414Eu /* "NAV2" */
+#define FMI2_MAGIC 0x32534D43u /* "CMS2" */
 
 typedef struct {
     unsigned magic;
-    nav_instance in;
+    cs_instance in;
     fmi2CallbackLogger logger;
     fmi2CallbackFreeMemory free_memory;
     fmi2ComponentEnvironment env;
 } fmi2_inst;
 
+/* One allocation: this wrapper, then the instance's storage and model data (cs_alloc_size). */
+
 /* The FMI 2.0 logger treats the message as a printf format: escape '%'. */
-static void emit2(void *host, nav_status st, const char *category, const char *message)
+static void emit2(void *host, cs_status st, const char *category, const char *message)
 {
     fmi2_inst *c = (fmi2_inst *)host;
     char buf[2100];
@@ -37,7 +40,7 @@ static void emit2(void *host, nav_status st, const char *category, const char *m
     c->logger(c->env, c->in.name, (fmi2Status)st, category, buf);
 }
 
-static nav_instance *get_inst(fmi2Component c)
+static cs_instance *get_inst(fmi2Component c)
 {
     fmi2_inst *w = (fmi2_inst *)c;
     return (w && w->magic == FMI2_MAGIC) ? &w->in : NULL;
@@ -45,18 +48,18 @@ static nav_instance *get_inst(fmi2Component c)
 
 #define BEGIN(fname)                 \
     static const char fn[] = fname;  \
-    nav_instance *in = get_inst(c);  \
+    cs_instance *in = get_inst(c);  \
     if (!in)                         \
         return fmi2Error
 
 #define NONNULL(p, label) \
     if (!(p))             \
-        return (fmi2Status)nav_fail(in, "%s: argument %s = NULL", fn, label)
+        return (fmi2Status)cs_fail(in, "%s: argument %s = NULL", fn, label)
 
 #define UNSUPPORTED(fname, what)                                                   \
     {                                                                              \
         BEGIN(fname);                                                              \
-        return (fmi2Status)nav_fail(in, "%s: not supported (%s)", fn, what);       \
+        return (fmi2Status)cs_fail(in, "%s: not supported (%s)", fn, what);       \
     }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -68,7 +71,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 {
     BEGIN("fmi2SetDebugLogging");
     (void)fn;
-    return (fmi2Status)nav_set_debug_logging(in, loggingOn, nCategories, categories);
+    return (fmi2Status)cs_set_debug_logging(in, loggingOn, nCategories, categories);
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -84,28 +87,28 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     if (!instanceName || !*instanceName) {
         if (functions->logger)
-            functions->logger(functions->componentEnvironment, "?", fmi2Error, NAV_LOG_ERROR,
+            functions->logger(functions->componentEnvironment, "?", fmi2Error, CS_LOG_ERROR,
                               "fmi2Instantiate: instanceName must be a non-empty string");
         return NULL;
     }
     if (fmuType != fmi2CoSimulation) {
         if (functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, NAV_LOG_ERROR,
-                              "fmi2Instantiate: SoftArmNav is a Co-Simulation FMU only (fmuType must be "
-                              "fmi2CoSimulation)");
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, CS_LOG_ERROR,
+                              "fmi2Instantiate: %s is a Co-Simulation FMU only (fmuType must be "
+                              "fmi2CoSimulation)", CS_MODEL.identifier);
         return NULL;
     }
     if (functions->allocateMemory && functions->freeMemory)
-        w = (fmi2_inst *)functions->allocateMemory(1, sizeof *w);
+        w = (fmi2_inst *)functions->allocateMemory(1, cs_alloc_size(&CS_MODEL, sizeof *w));
     else
-        w = (fmi2_inst *)calloc(1, sizeof *w);
+        w = (fmi2_inst *)calloc(1, cs_alloc_size(&CS_MODEL, sizeof *w));
     if (!w)
         return NULL;
     w->magic = FMI2_MAGIC;
     w->logger = functions->logger;
     w->free_memory = (functions->allocateMemory && functions->freeMemory) ? functions->freeMemory : NULL;
     w->env = functions->componentEnvironment;
-    nav_instance_init(&w->in, 2, instanceName, emit2, w);
+    cs_instance_init(&w->in, &CS_MODEL, w, sizeof *w, 2, instanceName, emit2, w);
     return w;
 }
 
@@ -129,7 +132,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     (void)tolerance;
     (void)stopTimeDefined;
     (void)stopTime;
-    if (!nav_allowed(in, NAV_INSTANTIATED, fn))
+    if (!cs_allowed(in, CS_INSTANTIATED, fn))
         return fmi2Error;
     in->time = startTime;
     return fmi2OK;
@@ -138,26 +141,26 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     BEGIN("fmi2EnterInitializationMode");
-    return (fmi2Status)nav_enter_init(in, fn, in->time);
+    return (fmi2Status)cs_enter_init(in, fn, in->time);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     BEGIN("fmi2ExitInitializationMode");
-    return (fmi2Status)nav_exit_init(in, fn);
+    return (fmi2Status)cs_exit_init(in, fn);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
     BEGIN("fmi2Terminate");
-    return (fmi2Status)nav_terminate(in, fn);
+    return (fmi2Status)cs_terminate(in, fn);
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
     BEGIN("fmi2Reset");
     (void)fn;
-    nav_instance_reset(in);
+    cs_instance_reset(in);
     return fmi2OK;
 }
 
@@ -173,8 +176,8 @@ fmi2Status fmi2Reset(fmi2Component c)
         NONNULL(value, "value");                                                                 \
         for (i = 0; i < nvr; ++i) {                                                              \
             ctype x;                                                                             \
-            nav_status st = getter(in, fn, vr[i], &x);                                           \
-            if (st != NAV_OK)                                                                    \
+            cs_status st = getter(in, fn, vr[i], &x);                                           \
+            if (st != CS_OK)                                                                    \
                 return (fmi2Status)st;                                                           \
             value[i] = conv;                                                                     \
         }                                                                                        \
@@ -190,30 +193,30 @@ fmi2Status fmi2Reset(fmi2Component c)
         NONNULL(vr, "vr");                                                                       \
         NONNULL(value, "value");                                                                 \
         for (i = 0; i < nvr; ++i) {                                                              \
-            nav_status st = setter(in, fn, vr[i], conv);                                         \
-            if (st != NAV_OK)                                                                    \
+            cs_status st = setter(in, fn, vr[i], conv);                                         \
+            if (st != CS_OK)                                                                    \
                 return (fmi2Status)st;                                                           \
         }                                                                                        \
         return fmi2OK;                                                                           \
     }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
-    GETTER("fmi2GetReal", double, nav_get_float64, x)
+    GETTER("fmi2GetReal", double, cs_get_float64, x)
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
-    GETTER("fmi2GetInteger", int, nav_get_int32, x)
+    GETTER("fmi2GetInteger", int, cs_get_int32, x)
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
-    GETTER("fmi2GetBoolean", int, nav_get_boolean, x ? fmi2True : fmi2False)
+    GETTER("fmi2GetBoolean", int, cs_get_boolean, x ? fmi2True : fmi2False)
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
-    SETTER("fmi2SetReal", nav_set_float64, value[i])
+    SETTER("fmi2SetReal", cs_set_float64, value[i])
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
-    SETTER("fmi2SetInteger", nav_set_int32, value[i])
+    SETTER("fmi2SetInteger", cs_set_int32, value[i])
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
-    SETTER("fmi2SetBoolean", nav_set_boolean, value[i] != fmi2False)
+    SETTER("fmi2SetBoolean", cs_set_boolean, value[i] != fmi2False)
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
 {
@@ -222,8 +225,8 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     if (nvr == 0)
         return fmi2OK;
     NONNULL(vr, "vr");
-    return (fmi2Status)nav_fail(in, "%s: SoftArmNav has no String variables (value reference %u)", fn,
-                                (unsigned)vr[0]);
+    return (fmi2Status)cs_fail(in, "%s: %s has no String variables (value reference %u)", fn,
+                               CS_MODEL.identifier, (unsigned)vr[0]);
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
@@ -233,8 +236,8 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     if (nvr == 0)
         return fmi2OK;
     NONNULL(vr, "vr");
-    return (fmi2Status)nav_fail(in, "%s: SoftArmNav has no String variables (value reference %u)", fn,
-                                (unsigned)vr[0]);
+    return (fmi2Status)cs_fail(in, "%s: %s has no String variables (value reference %u)", fn,
+                               CS_MODEL.identifier, (unsigned)vr[0]);
 }
 
 /* ---------------------------------------------------------------- not provided */
@@ -381,7 +384,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
 {
     BEGIN("fmi2DoStep");
     (void)noSetFMUStatePriorToCurrentCommunicationPoint;
-    return (fmi2Status)nav_do_step(in, fn, currentCommunicationPoint, communicationStepSize);
+    return (fmi2Status)cs_do_step(in, fn, currentCommunicationPoint, communicationStepSize);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) UNSUPPORTED("fmi2CancelStep", "doStep never returns fmi2Pending")
@@ -401,7 +404,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
         *value = in->time;
         return fmi2OK;
     }
-    return (fmi2Status)nav_fail(in, "%s: status kind %d not provided (only fmi2LastSuccessfulTime)", fn, (int)s);
+    return (fmi2Status)cs_fail(in, "%s: status kind %d not provided (only fmi2LastSuccessfulTime)", fn, (int)s);
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
@@ -419,7 +422,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
         *value = fmi2False;
         return fmi2OK;
     }
-    return (fmi2Status)nav_fail(in, "%s: status kind %d not provided (only fmi2Terminated)", fn, (int)s);
+    return (fmi2Status)cs_fail(in, "%s: status kind %d not provided (only fmi2Terminated)", fn, (int)s);
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)

@@ -1,34 +1,36 @@
 /*
- * fmi3Functions.c - FMI 3.0 Co-Simulation interface of SoftArmNav, a thin
- * adapter over nav_fmu.c.  FMI 3.0 addresses an array variable by its base
+ * fmi3Functions.c - FMI 3.0 Co-Simulation interface shared by the project's
+ * Co-Simulation-only FMUs (SoftArmNav, SoftArmSupply): a thin adapter over
+ * cs_fmu.c and the model's CS_MODEL.  FMI 3.0 addresses an array variable by its base
  * value reference and transfers all its elements (row-major).  Model
  * Exchange, Scheduled Execution, event mode, clocks, FMU state and
  * derivatives are not provided: those functions return fmi3Error with a
  * message.  Every function the FMI 3.0 headers declare is exported.
  */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "nav_fmu.h"
+#include "cs_fmu.h"
 
-#define FMI3_MAGIC 0x3356414Eu /* "NAV3" */
+#define FMI3_MAGIC 0x33534D43u /* "CMS3" */
 
 typedef struct {
     unsigned magic;
-    nav_instance in;
+    cs_instance in;
     fmi3LogMessageCallback logger;
     fmi3InstanceEnvironment env;
 } fmi3_inst;
 
-static void emit3(void *host, nav_status st, const char *category, const char *message)
+static void emit3(void *host, cs_status st, const char *category, const char *message)
 {
     fmi3_inst *c = (fmi3_inst *)host;
     if (c->logger)
         c->logger(c->env, (fmi3Status)st, category, message);
 }
 
-static nav_instance *get_inst(fmi3Instance c)
+static cs_instance *get_inst(fmi3Instance c)
 {
     fmi3_inst *w = (fmi3_inst *)c;
     return (w && w->magic == FMI3_MAGIC) ? &w->in : NULL;
@@ -36,21 +38,39 @@ static nav_instance *get_inst(fmi3Instance c)
 
 #define BEGIN(fname)                    \
     static const char fn[] = fname;     \
-    nav_instance *in = get_inst(instance); \
+    cs_instance *in = get_inst(instance); \
     if (!in)                            \
         return fmi3Error
 
 #define NONNULL(p, label) \
     if (!(p))             \
-        return (fmi3Status)nav_fail(in, "%s: argument %s = NULL", fn, label)
+        return (fmi3Status)cs_fail(in, "%s: argument %s = NULL", fn, label)
 
 static fmi3Status unsupported(fmi3Instance instance, const char *fname)
 {
-    nav_instance *in = get_inst(instance);
+    cs_instance *in = get_inst(instance);
     if (!in)
         return fmi3Error;
-    return (fmi3Status)nav_fail(in, "%s: not supported by SoftArmNav (Co-Simulation with Float64, Int32 and "
-                                    "Boolean variables; no event mode, clocks, FMU state or derivatives)", fname);
+    return (fmi3Status)cs_fail(in, "%s: not supported by %s (Co-Simulation with %s variables; no event mode, "
+                                   "clocks, FMU state or derivatives)", fname, CS_MODEL.identifier,
+                               CS_MODEL.types_phrase);
+}
+
+/* fmt holds one %s: the modelIdentifier (the FMI 3.0 logger takes a plain message). */
+static void log_formatted(fmi3InstanceEnvironment env, fmi3LogMessageCallback log, const char *fmt)
+{
+    char buf[512];
+    if (!log)
+        return;
+    snprintf(buf, sizeof buf, fmt, CS_MODEL.identifier);
+    log(env, fmi3Error, CS_LOG_ERROR, buf);
+}
+
+static void log_instantiate_error(fmi3InstanceEnvironment env, fmi3LogMessageCallback log, const char *fn)
+{
+    char fmt[256];
+    snprintf(fmt, sizeof fmt, "%s: %%s is a Co-Simulation FMU only", fn);
+    log_formatted(env, log, fmt);
 }
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
@@ -60,7 +80,7 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
 {
     BEGIN("fmi3SetDebugLogging");
     (void)fn;
-    return (fmi3Status)nav_set_debug_logging(in, loggingOn, nCategories, categories);
+    return (fmi3Status)cs_set_debug_logging(in, loggingOn, nCategories, categories);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -73,9 +93,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
     (void)resourcePath;
     (void)visible;
     (void)loggingOn;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, NAV_LOG_ERROR,
-                   "fmi3InstantiateModelExchange: SoftArmNav is a Co-Simulation FMU only");
+    log_instantiate_error(instanceEnvironment, logMessage, "fmi3InstantiateModelExchange");
     return NULL;
 }
 
@@ -99,24 +117,24 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     (void)intermediateUpdate;
     if (!instanceName || !*instanceName) {
         if (logMessage)
-            logMessage(instanceEnvironment, fmi3Error, NAV_LOG_ERROR,
+            logMessage(instanceEnvironment, fmi3Error, CS_LOG_ERROR,
                        "fmi3InstantiateCoSimulation: instanceName must be a non-empty string");
         return NULL;
     }
     if (eventModeUsed) {
         if (logMessage)
-            logMessage(instanceEnvironment, fmi3Error, NAV_LOG_ERROR,
-                       "fmi3InstantiateCoSimulation: eventModeUsed = true, but SoftArmNav has no event mode "
-                       "(hasEventMode = false)");
+            log_formatted(instanceEnvironment, logMessage,
+                          "fmi3InstantiateCoSimulation: eventModeUsed = true, but %s has no event mode "
+                          "(hasEventMode = false)");
         return NULL;
     }
-    w = (fmi3_inst *)calloc(1, sizeof *w);
+    w = (fmi3_inst *)calloc(1, cs_alloc_size(&CS_MODEL, sizeof *w));
     if (!w)
         return NULL;
     w->magic = FMI3_MAGIC;
     w->logger = logMessage;
     w->env = instanceEnvironment;
-    nav_instance_init(&w->in, 3, instanceName, emit3, w);
+    cs_instance_init(&w->in, &CS_MODEL, w, sizeof *w, 3, instanceName, emit3, w);
     return w;
 }
 
@@ -136,9 +154,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     (void)clockUpdate;
     (void)lockPreemption;
     (void)unlockPreemption;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, NAV_LOG_ERROR,
-                   "fmi3InstantiateScheduledExecution: SoftArmNav is a Co-Simulation FMU only");
+    log_instantiate_error(instanceEnvironment, logMessage, "fmi3InstantiateScheduledExecution");
     return NULL;
 }
 
@@ -159,26 +175,26 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     (void)tolerance;
     (void)stopTimeDefined;
     (void)stopTime;
-    return (fmi3Status)nav_enter_init(in, fn, startTime);
+    return (fmi3Status)cs_enter_init(in, fn, startTime);
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
     BEGIN("fmi3ExitInitializationMode");
-    return (fmi3Status)nav_exit_init(in, fn);
+    return (fmi3Status)cs_exit_init(in, fn);
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
     BEGIN("fmi3Terminate");
-    return (fmi3Status)nav_terminate(in, fn);
+    return (fmi3Status)cs_terminate(in, fn);
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance)
 {
     BEGIN("fmi3Reset");
     (void)fn;
-    nav_instance_reset(in);
+    cs_instance_reset(in);
     return fmi3OK;
 }
 
@@ -187,26 +203,26 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance) { return unsupported(instanc
 /* ---------------------------------------------------------------- values */
 
 /* The variables of vrs (base value references) must be of type and hold nValues elements. */
-static int check_array_call(nav_instance *in, const char *fn, const fmi3ValueReference vrs[], size_t nvr,
+static int check_array_call(cs_instance *in, const char *fn, const fmi3ValueReference vrs[], size_t nvr,
                             size_t nValues, int type)
 {
     static const char *const tn[] = {"Float64", "Int32", "Boolean"};
     size_t i, total = 0;
     for (i = 0; i < nvr; ++i) {
-        const nav_var *v = nav_var_at_base(vrs[i]);
+        const cs_var *v = cs_var_at_base(in->model, vrs[i]);
         if (!v) {
-            nav_fail(in, "%s: value reference %u is not the value reference of a variable", fn, (unsigned)vrs[i]);
+            cs_fail(in, "%s: value reference %u is not the value reference of a variable", fn, (unsigned)vrs[i]);
             return 0;
         }
         if (v->type != type) {
-            nav_fail(in, "%s: variable %s (value reference %u) is %s, not %s", fn, v->name, (unsigned)vrs[i],
+            cs_fail(in, "%s: variable %s (value reference %u) is %s, not %s", fn, v->name, (unsigned)vrs[i],
                      tn[v->type], tn[type]);
             return 0;
         }
         total += v->size;
     }
     if (total != nValues) {
-        nav_fail(in, "%s: nValues = %u, but the %u variables hold %u values", fn, (unsigned)nValues, (unsigned)nvr,
+        cs_fail(in, "%s: nValues = %u, but the %u variables hold %u values", fn, (unsigned)nValues, (unsigned)nvr,
                  (unsigned)total);
         return 0;
     }
@@ -224,12 +240,12 @@ static int check_array_call(nav_instance *in, const char *fn, const fmi3ValueRef
         if (!check_array_call(in, fn, valueReferences, nValueReferences, nValues, T))            \
             return fmi3Error;                                                                    \
         for (i = 0; i < nValueReferences; ++i) {                                                 \
-            const nav_var *v = nav_var_at_base(valueReferences[i]);                              \
+            const cs_var *v = cs_var_at_base(in->model, valueReferences[i]);                              \
             unsigned e;                                                                          \
             for (e = 0; e < v->size; ++e) {                                                      \
                 ctype x;                                                                         \
-                nav_status st = getter(in, fn, v->vr + e, &x);                                   \
-                if (st != NAV_OK)                                                                \
+                cs_status st = getter(in, fn, v->vr + e, &x);                                   \
+                if (st != CS_OK)                                                                \
                     return (fmi3Status)st;                                                       \
                 values[k++] = conv;                                                              \
             }                                                                                    \
@@ -248,11 +264,11 @@ static int check_array_call(nav_instance *in, const char *fn, const fmi3ValueRef
         if (!check_array_call(in, fn, valueReferences, nValueReferences, nValues, T))            \
             return fmi3Error;                                                                    \
         for (i = 0; i < nValueReferences; ++i) {                                                 \
-            const nav_var *v = nav_var_at_base(valueReferences[i]);                              \
+            const cs_var *v = cs_var_at_base(in->model, valueReferences[i]);                              \
             unsigned e;                                                                          \
             for (e = 0; e < v->size; ++e, ++k) {                                                 \
-                nav_status st = setter(in, fn, v->vr + e, conv);                                 \
-                if (st != NAV_OK)                                                                \
+                cs_status st = setter(in, fn, v->vr + e, conv);                                 \
+                if (st != CS_OK)                                                                \
                     return (fmi3Status)st;                                                       \
             }                                                                                    \
         }                                                                                        \
@@ -261,27 +277,27 @@ static int check_array_call(nav_instance *in, const char *fn, const fmi3ValueRef
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           fmi3Float64 values[], size_t nValues)
-    GETTER("fmi3GetFloat64", NAV_T_FLOAT64, double, nav_get_float64, x)
+    GETTER("fmi3GetFloat64", CS_T_FLOAT64, double, cs_get_float64, x)
 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         fmi3Int32 values[], size_t nValues)
-    GETTER("fmi3GetInt32", NAV_T_INT32, int, nav_get_int32, (fmi3Int32)x)
+    GETTER("fmi3GetInt32", CS_T_INT32, int, cs_get_int32, (fmi3Int32)x)
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           fmi3Boolean values[], size_t nValues)
-    GETTER("fmi3GetBoolean", NAV_T_BOOLEAN, int, nav_get_boolean, x ? fmi3True : fmi3False)
+    GETTER("fmi3GetBoolean", CS_T_BOOLEAN, int, cs_get_boolean, x ? fmi3True : fmi3False)
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           const fmi3Float64 values[], size_t nValues)
-    SETTER("fmi3SetFloat64", NAV_T_FLOAT64, nav_set_float64, values[k])
+    SETTER("fmi3SetFloat64", CS_T_FLOAT64, cs_set_float64, values[k])
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         const fmi3Int32 values[], size_t nValues)
-    SETTER("fmi3SetInt32", NAV_T_INT32, nav_set_int32, (int)values[k])
+    SETTER("fmi3SetInt32", CS_T_INT32, cs_set_int32, (int)values[k])
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           const fmi3Boolean values[], size_t nValues)
-    SETTER("fmi3SetBoolean", NAV_T_BOOLEAN, nav_set_boolean, values[k] ? 1 : 0)
+    SETTER("fmi3SetBoolean", CS_T_BOOLEAN, cs_set_boolean, values[k] ? 1 : 0)
 
 /* ---------------------------------------------------------------- stepping */
 
@@ -290,7 +306,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
 {
-    nav_status st;
+    cs_status st;
     BEGIN("fmi3DoStep");
     (void)noSetFMUStatePriorToCurrentPoint;
     NONNULL(eventHandlingNeeded, "eventHandlingNeeded");
@@ -300,7 +316,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     *eventHandlingNeeded = fmi3False;
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
-    st = nav_do_step(in, fn, currentCommunicationPoint, communicationStepSize);
+    st = cs_do_step(in, fn, currentCommunicationPoint, communicationStepSize);
     *lastSuccessfulTime = in->time;
     return (fmi3Status)st;
 }
