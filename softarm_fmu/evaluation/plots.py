@@ -22,7 +22,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
-__all__ = ["plot_snapshots", "plot_actuators", "plot_timeseries", "snapshot_indices", "tube_surface"]
+__all__ = ["plot_snapshots", "plot_actuators", "plot_timeseries", "snapshot_indices", "tube_surface",
+           "draw_obstacles", "draw_footprints"]
 
 _ACT_LABELS = ("base x [m]", "base y [m]", "tendon f1 [N]", "tendon f2 [N]", "tendon f3 [N]", "pressure p [Pa]")
 
@@ -62,7 +63,8 @@ def tube_surface(points: np.ndarray, radius: float, n_around: int = 14) -> tuple
     return surf[..., 0], surf[..., 1], surf[..., 2]
 
 
-def _draw_obstacles(ax: Any, obstacles: Sequence[Any]) -> None:
+def draw_obstacles(ax: Any, obstacles: Sequence[Any]) -> None:
+    """The obstacles on a 3-D axis: rectangles as polygons, boxes as six faces, spheres as surfaces."""
     for ob in obstacles:
         kind = type(ob).__name__.lower()
         if kind == "rectangle":
@@ -149,7 +151,7 @@ def plot_snapshots(
     cmap = plt.get_cmap("Blues")
     for j, (elev, azim) in enumerate(views):
         ax = fig.add_subplot(1, n_panels, j + 1, projection="3d")
-        _draw_obstacles(ax, obstacles)
+        draw_obstacles(ax, obstacles)
         for m, k in enumerate(idx):
             shade = 0.35 + 0.6 * (m / max(len(idx) - 1, 1))
             X, Y, Z = tube_surface(body[k], r)
@@ -184,9 +186,8 @@ def plot_snapshots(
     return out
 
 
-def _draw_top_view(ax: Any, rec: Any, obstacles: Sequence[Any], goals: np.ndarray, r: float,
-                   idx: Sequence[int], lo: np.ndarray, hi: np.ndarray, cmap: Any) -> None:
-    """View from above: obstacles' footprints, body snapshots (width 2r), tip and base paths, goals."""
+def draw_footprints(ax: Any, obstacles: Sequence[Any]) -> None:
+    """The obstacles' footprints on a 2-D axis seen from above (x, y)."""
     from matplotlib.patches import Circle, Polygon
 
     for ob in obstacles:
@@ -200,6 +201,12 @@ def _draw_top_view(ax: Any, rec: Any, obstacles: Sequence[Any], goals: np.ndarra
         elif kind == "sphere":
             ax.add_patch(Circle(tuple(np.asarray(ob.center)[:2]), float(ob.radius), facecolor="0.25",
                                 edgecolor="k", alpha=0.5))
+
+
+def _draw_top_view(ax: Any, rec: Any, obstacles: Sequence[Any], goals: np.ndarray, r: float,
+                   idx: Sequence[int], lo: np.ndarray, hi: np.ndarray, cmap: Any) -> None:
+    """View from above: obstacles' footprints, body snapshots (width 2r), tip and base paths, goals."""
+    draw_footprints(ax, obstacles)
     body = np.asarray(rec.body)
     # line width of 2 r in data units -> points
     ax.set_xlim(lo[0], hi[0])

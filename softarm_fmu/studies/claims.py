@@ -24,10 +24,17 @@ measured, the value, what was expected, pass/fail).
    saturation or a missed goal.
 
 A run is identified by a :class:`RunKey` ``(scenario, controller, fmi, ideal,
-lam)``; :class:`RunCache` co-simulates each key once (the FMUs loaded once per
+lam, mode)``; :class:`RunCache` co-simulates each key once (the FMUs loaded once per
 FMI version) and keeps the outcome (metrics and recording).  The 32 runs of
 :func:`matrix_keys` are about 43,000 closed-loop steps, a few seconds of wall
 time, so :func:`evaluate_claims` simply runs them all.
+
+A :class:`Mode` says how the controller avoids: the avoidance mode (``"tip"``, the
+paper's, or ``"body"``) and two sensitivity variants of the MFI field
+(``mfi_current``, ``head_on``: :func:`softarm_fmu.controller.avoidance.mfi_turn`).
+Every claim can be evaluated in any mode (``mode=``); the default :data:`TIP` is the
+paper's tip avoidance with the project's decisions.  EFP runs do not depend on the MFI
+variants, so a key normalises them away (:meth:`Mode.for_controller`).
 """
 from __future__ import annotations
 
@@ -42,10 +49,14 @@ from ..errors import ParameterError
 __all__ = [
     "SCENARIOS",
     "VARIANTS",
+    "Mode",
+    "TIP",
+    "BODY",
     "RunKey",
     "Check",
     "ClaimResult",
     "RunCache",
+    "controller_factory",
     "matrix_keys",
     "claim_fig5",
     "claim_fig6",
@@ -76,23 +87,69 @@ def variant_label(fmi: int, ideal: bool) -> str:
 
 
 @dataclass(frozen=True)
+class Mode:
+    """How the controller avoids: avoidance mode and the MFI field's sensitivity variants.
+
+    ``avoidance``: ``"tip"`` (the paper's) or ``"body"`` (docs/body_avoidance.md);
+    ``mfi_current``: ``"eq12"`` (the project's) or ``"unit"``; ``head_on``: ``"project"``
+    or ``"author"`` (:class:`~softarm_fmu.controller.core.Controller`).
+    """
+
+    avoidance: str = "tip"
+    mfi_current: str = "eq12"
+    head_on: str = "project"
+
+    def for_controller(self, controller: str) -> "Mode":
+        """The mode as it matters to ``controller``: EFP has no MFI field, so no variant."""
+        return self if controller == "mfi" else Mode(self.avoidance)
+
+    def controller_options(self) -> dict[str, str]:
+        """The :class:`~softarm_fmu.controller.core.Controller` keywords of the variants."""
+        return {"mfi_current": self.mfi_current, "head_on": self.head_on}
+
+    @property
+    def variants_default(self) -> bool:
+        """The project's MFI field (no sensitivity variant)."""
+        return self.mfi_current == "eq12" and self.head_on == "project"
+
+    def label(self) -> str:
+        """``"tip mode"``, ``"body mode, unit current, author's head-on rule"`` etc."""
+        parts = [f"{self.avoidance} mode"]
+        if self.mfi_current != "eq12":
+            parts.append(f"{self.mfi_current} current")
+        if self.head_on != "project":
+            parts.append(f"{self.head_on}'s head-on rule")
+        return ", ".join(parts)
+
+
+#: The paper's tip avoidance with the project's decisions, and whole-body avoidance.
+TIP = Mode()
+BODY = Mode("body")
+
+
+@dataclass(frozen=True)
 class RunKey:
-    """One co-simulated run: scenario, controller, FMI version, ideal actuators, lambda override."""
+    """One co-simulated run: scenario, controller, FMI version, ideal actuators, lambda override, mode."""
 
     scenario: str
     controller: str
     fmi: int = 2
     ideal: bool = False
     lam: float | None = None
+    mode: Mode = TIP
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mode", self.mode.for_controller(self.controller))
 
     def params(self) -> dict[str, Any]:
         """The gain overrides of the run."""
         return {} if self.lam is None else {"lambda": float(self.lam)}
 
     def label(self) -> str:
-        """Human-readable name of the run (scenario, controller, variant, lambda)."""
+        """Human-readable name of the run (scenario, controller, variant, lambda, mode)."""
         lam = "" if self.lam is None else f", lambda = {self.lam:g}"
-        return f"{self.scenario} {self.controller.upper()} ({variant_label(self.fmi, self.ideal)}{lam})"
+        mode = "" if self.mode == TIP else f", {self.mode.label()}"
+        return f"{self.scenario} {self.controller.upper()} ({variant_label(self.fmi, self.ideal)}{lam}{mode})"
 
 
 @dataclass(frozen=True)
@@ -114,6 +171,7 @@ class ClaimResult:
     description: str
     runs: list[dict[str, Any]] = field(default_factory=list)
     checks: list[Check] = field(default_factory=list)
+    mode: Mode = TIP
 
     @property
     def passed(self) -> bool:
@@ -122,8 +180,8 @@ class ClaimResult:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
-        return {"claim": self.claim, "variant": self.variant, "description": self.description,
-                "passed": self.passed, "runs": self.runs,
+        return {"claim": self.claim, "variant": self.variant, "mode": self.mode.label(),
+                "description": self.description, "passed": self.passed, "runs": self.runs,
                 "checks": [{"what": c.what, "measured": _jsonable(c.measured), "expected": c.expected,
                             "passed": bool(c.passed)} for c in self.checks]}
 
@@ -184,7 +242,7 @@ class RunCache:
                 from ..sim.run import execute
 
                 self._out[key] = execute(key.scenario, key.controller, key.fmi, key.params(), key.ideal,
-                                         self._fmu(key.fmi))
+                                         self._fmu(key.fmi), **_mode_arguments(key))
         return self._out[key]
 
     def metrics(self, key: RunKey) -> dict[str, Any]:
@@ -211,16 +269,44 @@ class RunCache:
                 bar.close()
 
 
-def matrix_keys() -> list[RunKey]:
+def controller_factory(scenario: Any, controller: str, gains: Any, mode: Mode = TIP) -> Callable[[Any], Any]:
+    """``make_controller`` of :func:`~softarm_fmu.sim.run.execute` for ``mode``.
+
+    The claims name their controller explicitly (avoidance mode and MFI variants), whatever
+    the default of ``execute``; with :data:`TIP` it is the controller ``execute`` builds by
+    default for tip avoidance.
+    """
+    from ..controller.core import Controller, PlantInfo
+    from ..controller.sensor import Sensor
+
+    opts = mode.for_controller(controller).controller_options()
+
+    def make(p: Any) -> Controller:
+        return Controller(gains, PlantInfo.from_values(p), scenario.goals, Sensor(scenario.obstacles, gains.r_l),
+                          kind=controller, avoidance=mode.avoidance, **opts)  # type: ignore[arg-type]
+
+    return make
+
+
+def _mode_arguments(key: RunKey) -> dict[str, Any]:
+    """The ``make_controller`` keyword of :func:`~softarm_fmu.sim.run.execute` for ``key``."""
+    from ..controller.gains import gains_from_overrides
+    from ..world.scenario import load_scenario
+
+    return {"make_controller": controller_factory(load_scenario(key.scenario), key.controller,
+                                                  gains_from_overrides(key.params()), key.mode)}
+
+
+def matrix_keys(mode: Mode = TIP) -> list[RunKey]:
     """Every run the claims need: fig5/fig6 with both controllers, fig7 with MFI, and MFI with
     ``lambda = 0`` in all three, for each of :data:`VARIANTS`."""
     keys: list[RunKey] = []
     for fmi, ideal in VARIANTS:
         for sc in SCENARIOS:
             for c in (("mfi", "efp") if sc != "fig7" else ("mfi",)):
-                keys.append(RunKey(sc, c, fmi, ideal))
+                keys.append(RunKey(sc, c, fmi, ideal, mode=mode))
         for sc in SCENARIOS:
-            keys.append(RunKey(sc, "mfi", fmi, ideal, 0.0))
+            keys.append(RunKey(sc, "mfi", fmi, ideal, 0.0, mode))
     return keys
 
 
@@ -236,7 +322,7 @@ def run_summary(key: RunKey, outcome: Any) -> dict[str, Any]:
     """Key and the :data:`RUN_METRICS` of a run (plus the exact tip-path clearance)."""
     m = outcome.metrics
     out = {"scenario": key.scenario, "controller": key.controller, "fmi": key.fmi, "ideal": key.ideal,
-           "lambda": 1.0 if key.lam is None else key.lam}
+           "lambda": 1.0 if key.lam is None else key.lam, "mode": key.mode.label()}
     out.update({k: _jsonable(m.get(k)) for k in RUN_METRICS})
     out["tip_path_min_clearance_m"] = _tip_path_clearance(outcome)
     return out
@@ -277,9 +363,9 @@ def _gains_r_gl(outcome: Any) -> float:
 # --------------------------------------------------------------------------- claims 1-3
 
 
-def claim_fig5(cache: RunCache, fmi: int = 2, ideal: bool = False) -> ClaimResult:
+def claim_fig5(cache: RunCache, fmi: int = 2, ideal: bool = False, mode: Mode = TIP) -> ClaimResult:
     """Claim 1: in fig5 EFP stalls short of the goal, MFI reaches it without collision."""
-    ke, km = RunKey("fig5", "efp", fmi, ideal), RunKey("fig5", "mfi", fmi, ideal)
+    ke, km = RunKey("fig5", "efp", fmi, ideal, mode=mode), RunKey("fig5", "mfi", fmi, ideal, mode=mode)
     oe, om = cache.outcome(ke), cache.outcome(km)
     me, mm = oe.metrics, om.metrics
     r_gl = _gains_r_gl(oe)
@@ -296,12 +382,12 @@ def claim_fig5(cache: RunCache, fmi: int = 2, ideal: bool = False) -> ClaimResul
     ]
     return ClaimResult("1", variant_label(fmi, ideal),
                        "fig5: EFP stalls short of the goal; MFI reaches it with no collision",
-                       [run_summary(ke, oe), run_summary(km, om)], checks)
+                       [run_summary(ke, oe), run_summary(km, om)], checks, mode)
 
 
-def claim_fig6(cache: RunCache, fmi: int = 2, ideal: bool = False) -> ClaimResult:
+def claim_fig6(cache: RunCache, fmi: int = 2, ideal: bool = False, mode: Mode = TIP) -> ClaimResult:
     """Claim 2: in fig6 both reach the goal; MFI's jerk integral is below EFP's."""
-    ke, km = RunKey("fig6", "efp", fmi, ideal), RunKey("fig6", "mfi", fmi, ideal)
+    ke, km = RunKey("fig6", "efp", fmi, ideal, mode=mode), RunKey("fig6", "mfi", fmi, ideal, mode=mode)
     oe, om = cache.outcome(ke), cache.outcome(km)
     me, mm = oe.metrics, om.metrics
     tol = _tolerances(om)[0]
@@ -315,14 +401,14 @@ def claim_fig6(cache: RunCache, fmi: int = 2, ideal: bool = False) -> ClaimResul
     ]
     return ClaimResult("2", variant_label(fmi, ideal),
                        "fig6: both reach the goal; MFI's jerk integral is lower than EFP's",
-                       [run_summary(ke, oe), run_summary(km, om)], checks)
+                       [run_summary(ke, oe), run_summary(km, om)], checks, mode)
 
 
-def claim_fig7(cache: RunCache, fmi: int = 2, ideal: bool = False) -> ClaimResult:
+def claim_fig7(cache: RunCache, fmi: int = 2, ideal: bool = False, mode: Mode = TIP) -> ClaimResult:
     """Claim 3: in fig7 MFI reaches every goal in order, no collision of tip or body."""
     from ..evaluation.metrics import geometric_goals_reached
 
-    km = RunKey("fig7", "mfi", fmi, ideal)
+    km = RunKey("fig7", "mfi", fmi, ideal, mode=mode)
     om = cache.outcome(km)
     mm = om.metrics
     tols = _tolerances(om)
@@ -339,28 +425,28 @@ def claim_fig7(cache: RunCache, fmi: int = 2, ideal: bool = False) -> ClaimResul
     ]
     return ClaimResult("3", variant_label(fmi, ideal),
                        "fig7: MFI reaches every goal in order with no collision of tip or body",
-                       [run_summary(km, om)], checks)
+                       [run_summary(km, om)], checks, mode)
 
 
 # --------------------------------------------------------------------------- claims 4 and 5
 
 
-def claim_cross_product(cache: RunCache, per_variant: Sequence[ClaimResult]) -> ClaimResult:
+def claim_cross_product(cache: RunCache, per_variant: Sequence[ClaimResult], mode: Mode = TIP) -> ClaimResult:
     """Claim 4: claims 1-3 hold in every variant, and FMI 2.0 and 3.0 give the same runs."""
     checks = [_check(f"claim {r.claim} ({r.variant})", "pass" if r.passed else "FAIL", "pass", r.passed)
               for r in per_variant]
     for ideal in (False, True):
         for sc in SCENARIOS:
             for c in (("mfi", "efp") if sc != "fig7" else ("mfi",)):
-                a = cache.outcome(RunKey(sc, c, 2, ideal)).result.rec
-                b = cache.outcome(RunKey(sc, c, 3, ideal)).result.rec
+                a = cache.outcome(RunKey(sc, c, 2, ideal, mode=mode)).result.rec
+                b = cache.outcome(RunKey(sc, c, 3, ideal, mode=mode)).result.rec
                 same_n = a.n == b.n
                 dev = float(np.max(np.abs(a.x_tip - b.x_tip))) if same_n and a.n else None
                 checks.append(_check(f"{sc} {c.upper()} {'ideal' if ideal else 'default'}: "
                                      "max |x_tip(FMI 2.0) - x_tip(FMI 3.0)| [m]", dev,
                                      "same samples, <= 1e-12", same_n and dev is not None and dev <= 1e-12))
     return ClaimResult("4", "all", "claims 1-3 with default and ideal actuators, through FMI 2.0 and FMI 3.0",
-                       [], checks)
+                       [], checks, mode)
 
 
 def _what_goes_wrong(with_t: Mapping[str, Any], without: Mapping[str, Any]) -> str:
@@ -379,12 +465,12 @@ def _what_goes_wrong(with_t: Mapping[str, Any], without: Mapping[str, Any]) -> s
     return "; ".join(parts) if parts else "nothing: same goals, no saturation"
 
 
-def claim_null_space(cache: RunCache, fmi: int = 2, ideal: bool = False) -> ClaimResult:
+def claim_null_space(cache: RunCache, fmi: int = 2, ideal: bool = False, mode: Mode = TIP) -> ClaimResult:
     """Claim 5: the null-space targets keep every set-point in range; lambda = 0 shows what goes wrong."""
     runs, checks = [], []
     bad_without = []
     for sc in SCENARIOS:
-        kw, k0 = RunKey(sc, "mfi", fmi, ideal), RunKey(sc, "mfi", fmi, ideal, 0.0)
+        kw, k0 = RunKey(sc, "mfi", fmi, ideal, mode=mode), RunKey(sc, "mfi", fmi, ideal, 0.0, mode)
         ow, o0 = cache.outcome(kw), cache.outcome(k0)
         mw, m0 = ow.metrics, o0.metrics
         runs += [run_summary(kw, ow), run_summary(k0, o0)]
@@ -400,12 +486,12 @@ def claim_null_space(cache: RunCache, fmi: int = 2, ideal: bool = False) -> Clai
                          bool(bad_without)))
     return ClaimResult("5", variant_label(fmi, ideal),
                        "null-space targets: no set-point outside its range, length within a band; "
-                       "lambda = 0 shows what goes wrong", runs, checks)
+                       "lambda = 0 shows what goes wrong", runs, checks, mode)
 
 
 def evaluate_claims(cache: RunCache | None = None, progress: bool = True,
-                    fmu_paths: Mapping[int, str | Path] | None = None) -> list[ClaimResult]:
-    """Run the matrix and evaluate every claim: 1-3 and 5 per variant, then 4.
+                    fmu_paths: Mapping[int, str | Path] | None = None, mode: Mode = TIP) -> list[ClaimResult]:
+    """Run the matrix and evaluate every claim: 1-3 and 5 per variant, then 4 (all in ``mode``).
 
     Returns
     -------
@@ -414,11 +500,12 @@ def evaluate_claims(cache: RunCache | None = None, progress: bool = True,
         for each variant.
     """
     cache = cache or RunCache(fmu_paths)
-    cache.run_all(matrix_keys(), progress=progress)
+    cache.run_all(matrix_keys(mode), progress=progress)
     per: list[ClaimResult] = []
     for fmi, ideal in VARIANTS:
-        per += [claim_fig5(cache, fmi, ideal), claim_fig6(cache, fmi, ideal), claim_fig7(cache, fmi, ideal)]
+        per += [claim_fig5(cache, fmi, ideal, mode), claim_fig6(cache, fmi, ideal, mode),
+                claim_fig7(cache, fmi, ideal, mode)]
     per.sort(key=lambda r: r.claim)
-    c4 = claim_cross_product(cache, per)
-    c5 = [claim_null_space(cache, fmi, ideal) for fmi, ideal in VARIANTS]
+    c4 = claim_cross_product(cache, per, mode)
+    c5 = [claim_null_space(cache, fmi, ideal, mode) for fmi, ideal in VARIANTS]
     return [*per, c4, *c5]
