@@ -50,13 +50,14 @@ def generate(docs: Path, out: Path, seeds: int = 100, workers: int = 1, command:
     from ..bench import write_csv
     from . import figures, markdown, runs
 
+    commit = source_commit()  # before anything is written (a tracked file written would read as a change)
     docs, out = Path(docs), Path(out)
     (docs / "img").mkdir(parents=True, exist_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     data = runs.collect(seeds, workers, cache=cache, traces=traces, distributions=distributions,
                         progress=progress, fmu_paths=fmu_paths)
     figs = figures.write_all(data, docs / "img")
-    text = markdown.document(data, command, source_commit())
+    text = markdown.document(data, command, commit)
     (docs / "claims.md").write_text(text)
     (out / "claims.json").write_text(json.dumps(json_safe(data.claims_dict()), indent=1) + "\n")
     (out / "traces.json").write_text(json.dumps(json_safe(data.traces), indent=1) + "\n")
