@@ -118,6 +118,12 @@ def parser() -> argparse.ArgumentParser:
         _add_params(p)
         p.add_argument("--ideal", action="store_true", help="ideal actuators (all tau = 0)")
         p.add_argument("--out", required=True, help=f"the {ext} file to write")
+        if verb == "export-ssp":
+            p.add_argument("--supply", action="store_true",
+                           help="controller -> SoftArmSupply -> plant (the pneumatic supply feeds q_cmd[6], "
+                                "plant tau[6] = 0; docs/supply.md)")
+            p.add_argument("--system", default=None, metavar="FILE.toml",
+                           help="a system file (models/systems/fig7-supply.toml); SCENARIO is then ignored")
         p.set_defaults(func=_lazy(f"softarm_fmu.sim.{func}"))
     return ap
 

@@ -491,10 +491,23 @@ def _str(b: Any) -> str:
 
 
 def cli_export_ssp(args: Any) -> int:
-    """``softarm export-ssp SCENARIO --out FILE.ssp``."""
+    """``softarm export-ssp SCENARIO --out FILE.ssp`` (``--supply``: the loop through SoftArmSupply,
+    ``--system FILE.toml``: a system file of ``models/systems``, see :mod:`softarm_fmu.sim.supply`)."""
     out = Path(args.out)
     if out.suffix != ".ssp":
         raise SSPError(f"--out {str(out)!r}: an SSP archive ends in .ssp")
+    if getattr(args, "supply", False) or getattr(args, "system", None):
+        from .supply import load_system_file, supply_loop
+
+        if getattr(args, "system", None):
+            system, sc, _ = load_system_file(args.system, fmi=int(args.fmi))
+        else:
+            if bool(getattr(args, "ideal", False)):
+                raise SSPError("--ideal and --supply: the supply replaces the pressure channel's lag; "
+                               "set plant.tau values with --param instead")
+            system, sc, _ = supply_loop(args.scenario, args.controller, int(args.fmi), getattr(args, "param", None))
+        print(write_ssp(system, sc, out))
+        return 0
     p = export_ssp(args.scenario, out, args.controller, int(args.fmi), getattr(args, "param", None),
                    bool(getattr(args, "ideal", False)))
     print(p)
