@@ -24,6 +24,7 @@ Index order of ``q`` (and of every 6-vector): base x, base y, f1, f2, f3, p.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Literal, Sequence
 
@@ -46,7 +47,9 @@ Q_MAX_DEFAULT = (1.0, 1.0, 5.0, 5.0, 5.0, 2.5e5)
 #: tensions, pressure inside its range.
 Q_START_DEFAULT = (0.0, 0.0, 0.5, 0.5, 0.5, 1.2e5)
 
-#: Number of backbone points in ``body`` (s = 0, l/10, ..., l).
+#: Number of backbone points in ``body`` and ``J_body`` (s = 0, l/(N-1), ..., l), N >= 2.
+#: The C model takes it from the generated ``vr.h`` (``SOFTARM_N_BODY``), so changing it
+#: here (and regenerating) is all a build with another number of points needs.
 N_BODY = 11
 
 Causality = Literal["parameter", "input", "output", "local"]
@@ -66,7 +69,7 @@ class Variable:
     causality, variability : str
         FMI causality and variability.
     shape : tuple of int
-        ``()`` for a scalar, ``(n,)`` or ``(n, m)`` for arrays (row-major).
+        ``()`` for a scalar, ``(n,)``, ``(n, m)`` or ``(n, m, k)`` for arrays (row-major).
     units : tuple of str
         One unit per element (``""`` for Booleans).  FMI 2.0 writes the
         element's unit; FMI 3.0 writes the common unit when all elements
@@ -119,17 +122,19 @@ class Variable:
 
 
 def _names(base: str, shape: Sequence[int]) -> list[str]:
-    if len(shape) == 1:
-        return [f"{base}[{i + 1}]" for i in range(shape[0])]
-    rows, cols = shape
-    return [f"{base}[{i + 1},{j + 1}]" for i in range(rows) for j in range(cols)]
+    """Row-major structured names, 1-based: ``q[3]``, ``J[2,5]``, ``J_body[11,3,6]``."""
+    return [f"{base}[{','.join(str(i + 1) for i in idx)}]"
+            for idx in itertools.product(*(range(n) for n in shape))]
 
 
 def _rep(u: str, n: int) -> tuple[str, ...]:
     return (u,) * n
 
 
-_J_UNITS = tuple(u for _ in range(3) for u in ("1", "1", "m/N", "m/N", "m/N", "m/Pa"))
+#: Units of d x / d q for one position component x [m]: base x, base y, f1, f2, f3, p.
+_DXDQ_UNITS = ("1", "1", "m/N", "m/N", "m/N", "m/Pa")
+_J_UNITS = tuple(u for _ in range(3) for u in _DXDQ_UNITS)
+_J_BODY_UNITS = tuple(u for _ in range(N_BODY * 3) for u in _DXDQ_UNITS)
 _RATE_UNITS = ("m/s", "m/s", "N/s", "N/s", "N/s", "Pa/s")
 _DER_UNITS = _RATE_UNITS
 
@@ -169,6 +174,9 @@ _DECLARED: tuple[Variable, ...] = (
              "Jacobian d x_tip / d q (row-major, exact)"),
     Variable("body", "Float64", "output", "continuous", (N_BODY, 3), _rep("m", N_BODY * 3),
              "backbone points from base (s = 0) to tip (s = l), row-major"),
+    Variable("J_body", "Float64", "output", "continuous", (N_BODY, 3, 6), _J_BODY_UNITS,
+             "backbone Jacobian d body[k] / d q (row-major, exact; the last point, the tip, "
+             "equals J; computed when read)"),
     Variable("saturated", "Boolean", "output", "discrete", (6,), _rep("", 6),
              "set-point clamped into range or rate limit active"),
 )

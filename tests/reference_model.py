@@ -19,7 +19,10 @@ shares no code with the FMU or with :mod:`softarm_fmu`:
 * unit tangent at ``s``: the derivative of the point with respect to ``s``,
   ``(k_x s g2(theta), k_y s g2(theta), cos theta)``;
 * world frame: ``x = (x_b, y_b, 0) + arm point``; ``body`` holds the points at
-  ``s = l i / 10``, i = 0..10.
+  ``s = l i / 10``, i = 0..10 (:func:`body_points`: any number of points);
+* Jacobians ``J = d x_tip / d q`` and ``J_body[k] = d body[k] / d q`` by
+  complex-step differentiation of these formulas (no code shared with the
+  FMU's hyper-dual arithmetic).
 
 The actuator dynamics (lag with time constant ``tau``, rate limit ``R`` and
 range ``[lo, hi]``) are solved here in closed form, piecewise: the set-point is
@@ -201,15 +204,25 @@ def tip_position(q: ArrayLike, plant: Plant = Plant()) -> NDArray:
     return base + arm_point(k, arm_length(q, plant))
 
 
-def kinematics(q: ArrayLike, plant: Plant = Plant()) -> dict[str, NDArray]:
+def body_points(q: ArrayLike, plant: Plant = Plant(), n_body: int = N_BODY) -> NDArray:
+    """World backbone points at ``s = l i / (n_body - 1)``, shape (..., n_body, 3); complex-step safe."""
+    q = np.asarray(q)
+    k = curvature_vector(q, plant)
+    l = arm_length(q, plant)
+    base = np.stack([q[..., 0], q[..., 1], np.zeros_like(l)], axis=-1)
+    s = l[..., None] * (np.arange(n_body) / (n_body - 1))
+    return base[..., None, :] + arm_point(k[..., None, :], s)
+
+
+def kinematics(q: ArrayLike, plant: Plant = Plant(), n_body: int = N_BODY) -> dict[str, NDArray]:
     """All configuration outputs of the FMU for configurations ``q`` (..., 6).
 
     Returns
     -------
     dict
         ``kappa``, ``phi``, ``length`` of shape (...), ``x_tip``, ``t_tip`` of
-        shape (..., 3) and ``body`` of shape (..., 11, 3) (row ``i`` at
-        ``s = l i / 10``).
+        shape (..., 3) and ``body`` of shape (..., n_body, 3) (row ``i`` at
+        ``s = l i / (n_body - 1)``).
     """
     q = np.asarray(q, dtype=float)
     k = curvature_vector(q, plant)
@@ -217,8 +230,7 @@ def kinematics(q: ArrayLike, plant: Plant = Plant()) -> dict[str, NDArray]:
     phi = np.where(kappa > 0.0, np.arctan2(k[..., 1], k[..., 0]), 0.0)
     l = arm_length(q, plant)
     base = np.stack([q[..., 0], q[..., 1], np.zeros_like(l)], axis=-1)
-    s = l[..., None] * (np.arange(N_BODY) / (N_BODY - 1))
-    body = base[..., None, :] + arm_point(k[..., None, :], s)
+    body = body_points(q, plant, n_body)
     return {
         "kappa": kappa,
         "phi": phi,
@@ -243,6 +255,23 @@ def jacobian_complex_step(q: ArrayLike, plant: Plant = Plant(), h: float = 1e-30
         qc[..., j] += 1j * h
         J[..., :, j] = np.imag(tip_position(qc, plant)) / h
     return J
+
+
+def body_jacobian_complex_step(q: ArrayLike, plant: Plant = Plant(), n_body: int = N_BODY,
+                               h: float = 1e-30) -> NDArray:
+    """``d body[k] / d q`` (..., n_body, 3, 6) by complex-step differentiation of :func:`body_points`.
+
+    As :func:`jacobian_complex_step`, point by point: exact to rounding, also at
+    straight configurations (g1 and g2 of a complex argument near 0 come from
+    their series, so the even functions of theta need no real square root).
+    """
+    q = np.asarray(q, dtype=float)
+    Jb = np.empty(q.shape[:-1] + (n_body, 3, 6))
+    for j in range(6):
+        qc = q.astype(complex)
+        qc[..., j] += 1j * h
+        Jb[..., :, :, j] = np.imag(body_points(qc, plant, n_body)) / h
+    return Jb
 
 
 def central_difference(f, q: NDArray, steps: ArrayLike) -> NDArray:

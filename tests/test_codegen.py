@@ -37,9 +37,9 @@ def expected_scalars() -> list[dict]:
                 name = v.name
             elif len(v.shape) == 1:
                 name = f"{v.name}[{k + 1}]" if v.derivative_of is None else f"der({v.derivative_of}[{k + 1}])"
-            else:
-                i, j = divmod(k, v.shape[1])
-                name = f"{v.name}[{i + 1},{j + 1}]"
+            else:  # matrices and 3-D arrays, row-major
+                idx = np.unravel_index(k, v.shape)
+                name = f"{v.name}[{','.join(str(int(i) + 1) for i in idx)}]"
             out.append(dict(name=name, vr=v.vr + k, causality=v.causality, variability=v.variability,
                             type="Real" if v.type == "Float64" else "Boolean",
                             unit=v.units[k] if v.type == "Float64" else None,
@@ -368,7 +368,9 @@ def test_declared_dependencies_cover_the_fmus_behaviour(fmu_paths, descriptions)
                 y1 = _fmi2_outputs(slave, mdl, {**base, vr: x0 + dx})
                 for out_vr in init:
                     change = abs(y1[out_vr] - y0[out_vr])
-                    if change > 1e-10 * (1.0 + abs(y0[out_vr])):
+                    # beyond rounding: absolutely, or relatively for elements of small magnitude
+                    # (J_body near the base in m/Pa: ~1e-9, its changes ~1e-12)
+                    if change > 1e-10 * (1.0 + abs(y0[out_vr])) or change > 1e-7 * abs(y0[out_vr]):
                         assert vr in init[out_vr], (
                             f"{name_of[out_vr]} changes with {kn.name} "
                             f"(by {change:g}) but InitialUnknowns does not list it")

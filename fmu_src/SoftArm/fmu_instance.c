@@ -240,15 +240,16 @@ void sa_store_saturated(sa_snapshot *s, const int sat[SA_NQ])
         s->boolean[SA_VR_SATURATED - SOFTARM_VR_BOOLEAN0 + j] = sat[j] ? 1u : 0u;
 }
 
-/* The first non-finite calculated Float64 value, logged; SA_OK if none. */
-static sa_status check_finite(sa_instance *in, const char *fn)
+/* The first non-finite calculated Float64 value of the set `which`
+ * (SA_CALC_*), logged; SA_OK if none. */
+static sa_status check_finite(sa_instance *in, const char *fn, unsigned which)
 {
     size_t i;
     unsigned e;
     char el[64], val[40];
     for (i = 0; i < sa_var_count(); ++i) {
         const sa_var *v = sa_var_at(i);
-        if (!v->get || v->type != SA_T_FLOAT64)
+        if (v->type != SA_T_FLOAT64 || !sa_var_calculated_in(v, which))
             continue;
         for (e = 0; e < v->size; ++e) {
             const double x = in->s.real[v->vr + e];
@@ -297,8 +298,29 @@ sa_status sa_update(sa_instance *in, const char *fn)
             sa_store_saturated(s, sat);
         s->valid |= SA_VALID_DER;
     }
-    sa_store_calculated(&in->pt, s->real);
-    return check_finite(in, fn);
+    sa_store_calculated(&in->pt, s->real, SA_CALC_EAGER);
+    return check_finite(in, fn, SA_CALC_EAGER);
+}
+
+/* The deferred calculated values, computed if q or a parameter changed since
+ * they were last (sa_update first); SA_OK or the logged error (as
+ * sa_update). */
+static sa_status update_deferred(sa_instance *in, const char *fn)
+{
+    sa_snapshot *s = &in->s;
+    sa_params p;
+    const double *q;
+    if (sa_update(in, fn) != SA_OK)
+        return SA_ERROR;
+    if (s->valid & SA_VALID_DEFERRED)
+        return SA_OK;
+    sa_load(s, &p, &q, NULL);
+    sa_compute_deferred(&p, q, &in->pt);
+    sa_store_calculated(&in->pt, s->real, SA_CALC_DEFERRED);
+    if (check_finite(in, fn, SA_CALC_DEFERRED) != SA_OK)
+        return SA_ERROR;
+    s->valid |= SA_VALID_DEFERRED;
+    return SA_OK;
 }
 
 static const sa_var *float64_var(sa_instance *in, unsigned vr, unsigned *elem)
@@ -319,7 +341,7 @@ sa_status sa_get_float64(sa_instance *in, const char *fn, unsigned vr, double *v
         *v = in->s.time;
         return SA_OK;
     }
-    if (var->get && sa_update(in, fn) != SA_OK)
+    if (var->get && ((var->flags & SA_VAR_DEFERRED) ? update_deferred(in, fn) : sa_update(in, fn)) != SA_OK)
         return SA_ERROR;
     *v = in->s.real[vr];
     return SA_OK;

@@ -43,6 +43,9 @@ typedef enum { SA_MODEL_EXCHANGE = 0, SA_CO_SIMULATION = 1 } sa_interface;
 /* Bits of sa_snapshot.valid: which cached values are up to date. */
 #define SA_VALID_KIN 1u /* the configuration outputs (depend on q, parameters) */
 #define SA_VALID_DER 2u /* der(q) and saturated (depend on q_cmd too) */
+#define SA_VALID_DEFERRED 4u /* the deferred outputs (SA_VAR_DEFERRED: depend on q,
+                                parameters; computed at their first read) */
+#define SA_VALID_ALL (SA_VALID_KIN | SA_VALID_DER | SA_VALID_DEFERRED)
 
 /* Everything fmiGetFMUState saves: plain data, no pointers.  The instance's
  * configuration (FMI version, interface type, eventModeUsed) is recorded so
@@ -131,9 +134,11 @@ void sa_store_float64(sa_instance *in, unsigned vr, double v);
 sa_status sa_get_boolean(sa_instance *in, const char *fn, unsigned vr, int *v);
 sa_status sa_check_set_boolean(sa_instance *in, const char *fn, unsigned vr);
 /* Recompute the cached calculated values if inputs, states or parameters
- * changed.  SA_OK, or, if a calculated value is not finite, the logged
- * error naming it (the cache then stays invalid, so that every later read
- * is refused the same way): no output is ever returned non-finite. */
+ * changed (all but the deferred ones, SA_VAR_DEFERRED, which
+ * sa_get_float64 computes at their first read after a change).  SA_OK, or,
+ * if a calculated value is not finite, the logged error naming it (the cache
+ * then stays invalid, so that every later read is refused the same way): no
+ * output is ever returned non-finite. */
 sa_status sa_update(sa_instance *in, const char *fn);
 
 /* Co-simulation. */

@@ -178,6 +178,6 @@ sa_status sa_dirder_all(sa_instance *in, const char *fn, const double seed[SOFTA
     sa_load(&in->s, &p, &q, &u);
     memset(out, 0, SOFTARM_N_FLOAT64 * sizeof(double));
     sa_point_dir(&p, q, u, seed + SA_VR_STATES, seed + SA_VR_INPUTS, &d);
-    sa_store_calculated(&d, out);
+    sa_store_calculated(&d, out, SA_CALC_ALL); /* the deferred ones too: d has them all */
     return first_non_finite(in, fn, sa_is_unknown, out, "the directional derivative");
 }

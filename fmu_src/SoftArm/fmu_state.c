@@ -40,7 +40,8 @@ sa_status sa_snapshot_check(sa_instance *in, const char *fn, const sa_snapshot *
     if (s->interface_type != (uint32_t)in->cfg.type)
         return sa_fail(in, "%s: FMU state of a %s instance given to a %s instance", fn,
                        sa_interface_name(s->interface_type), sa_interface_name(in->cfg.type));
-    if (!single_mode(s->mode) || s->event_mode_used > 1 || s->valid > 3 || s->stepped > 1
+    if (!single_mode(s->mode) || s->event_mode_used > 1 || (s->valid & ~(uint32_t)SA_VALID_ALL) != 0
+        || s->stepped > 1
         || s->reserved != 0 || !isfinite(s->time))
         return sa_fail(in, "%s: corrupted FMU state (bad mode or flags)", fn);
     if (s->event_mode_used != (uint32_t)in->cfg.event_mode_used)

@@ -17,7 +17,7 @@ void sa_format_double(double v, char *buf, size_t n)
         snprintf(buf, n, "%.17g", v);
 }
 
-void sa_element_name(const char *name, unsigned cols, size_t index1, char *buf, size_t n)
+void sa_element_name(const char *name, unsigned rows, unsigned cols, size_t index1, char *buf, size_t n)
 {
     const size_t len = name ? strlen(name) : 0;
     char index[48];
@@ -31,7 +31,10 @@ void sa_element_name(const char *name, unsigned cols, size_t index1, char *buf, 
         snprintf(buf, n, "%s", name);
         return;
     }
-    if (cols > 0)
+    if (rows > 0 && cols > 0)
+        snprintf(index, sizeof index, "[%u,%u,%u]", (unsigned)((index1 - 1) / ((size_t)rows * cols) + 1),
+                 (unsigned)((index1 - 1) / cols % rows + 1), (unsigned)((index1 - 1) % cols + 1));
+    else if (cols > 0)
         snprintf(index, sizeof index, "[%u,%u]", (unsigned)((index1 - 1) / cols + 1),
                  (unsigned)((index1 - 1) % cols + 1));
     else

@@ -15,9 +15,11 @@ void sa_format_double(double v, char *buf, size_t n);
  * structured scalar names spell it (1-based):
  *   index1 = 0: the variable itself ("r");
  *   cols = 0:   element index1 of a vector ("q_cmd[2]", "der(q[2])");
- *   cols > 0:   element index1 of a row-major matrix with cols columns
- *               ("J[2,5]").
+ *   rows = 0, cols > 0: element index1 of a row-major matrix with cols
+ *               columns ("J[2,5]");
+ *   rows > 0, cols > 0: element index1 of a row-major 3-D array of
+ *               rows x cols matrices ("J_body[11,3,6]").
  * A derivative "der(x)" names its elements "der(x[k])". */
-void sa_element_name(const char *name, unsigned cols, size_t index1, char *buf, size_t n);
+void sa_element_name(const char *name, unsigned rows, unsigned cols, size_t index1, char *buf, size_t n);
 
 #endif /* SOFTARM_FORMAT_H */

@@ -188,10 +188,39 @@ static double phi_of(double kx, double ky)
     return (kx == 0.0 && ky == 0.0) ? 0.0 : atan2(ky, kx);
 }
 
+/* The backbone needs a base and a tip sample. */
+typedef char sa_assert_nbody[(SA_NBODY >= 2) ? 1 : -1];
+
+/* Backbone sample i is at s = l frac(i). */
+static double body_fraction(int i) { return (double)i / (double)(SA_NBODY - 1); }
+
+/* Chain rule: rows c of d x / d q from du[c] = d x_c / d(k_x, k_y, l) (or of
+ * their directional derivatives) through the constant map D; the base columns
+ * are the identity's (with_base) or 0. */
+static void chain_rule(const section *sec, double du[3][3], int with_base, double J[3][SA_NQ])
+{
+    int c, i;
+    for (c = 0; c < 3; ++c) {
+        J[c][SA_XB] = (with_base && c == 0) ? 1.0 : 0.0;
+        J[c][SA_YB] = (with_base && c == 1) ? 1.0 : 0.0;
+        for (i = 0; i < 4; ++i)
+            J[c][2 + i] = du[c][0] * sec->D[0][i] + du[c][1] * sec->D[1][i] + du[c][2] * sec->D[2][i];
+    }
+}
+
+/* The direction w = D dq in (k_x, k_y, l) (dq's base part does not bend the arm). */
+static void shape_direction(const section *sec, const double dq[SA_NQ], double w[3])
+{
+    int a;
+    for (a = 0; a < 3; ++a)
+        w[a] = sec->D[a][0] * dq[SA_F1] + sec->D[a][1] * dq[SA_F2] + sec->D[a][2] * dq[SA_F3]
+             + sec->D[a][3] * dq[SA_P];
+}
+
 void sa_kinematics(const sa_params *p, const double q[SA_NQ], sa_kin *out)
 {
     section sec;
-    double kx, ky, l;
+    double kx, ky, l, du[3][3];
     sa_hd pt[3], tan[3], ptl[3];
     int c, i;
 
@@ -209,13 +238,12 @@ void sa_kinematics(const sa_params *p, const double q[SA_NQ], sa_kin *out)
     out->x_tip[1] = q[SA_YB] + pt[1].v;
     out->x_tip[2] = pt[2].v;
     for (c = 0; c < 3; ++c) {
-        const double du[3] = {pt[c].e1, pt[c].e2, ptl[c].e1};
+        du[c][0] = pt[c].e1;
+        du[c][1] = pt[c].e2;
+        du[c][2] = ptl[c].e1;
         out->t_tip[c] = tan[c].v;
-        out->J[c][SA_XB] = (c == 0) ? 1.0 : 0.0;
-        out->J[c][SA_YB] = (c == 1) ? 1.0 : 0.0;
-        for (i = 0; i < 4; ++i)
-            out->J[c][2 + i] = du[0] * sec.D[0][i] + du[1] * sec.D[1][i] + du[2] * sec.D[2][i];
     }
+    chain_rule(&sec, du, 1, out->J);
 
     for (i = 0; i < SA_NBODY; ++i) {
         const double s = l * ((double)i / (double)(SA_NBODY - 1));
@@ -236,9 +264,7 @@ void sa_kinematics_dir(const sa_params *p, const double q[SA_NQ],
 
     section_of(p, &sec);
     curvature_length(p, &sec, q, &kx, &ky, &l);
-    for (a = 0; a < 3; ++a)
-        w[a] = sec.D[a][0] * dq[SA_F1] + sec.D[a][1] * dq[SA_F2] + sec.D[a][2] * dq[SA_F3]
-             + sec.D[a][3] * dq[SA_P];
+    shape_direction(&sec, dq, w);
 
     {
         const double kappa = kappa_of(kx, ky);
@@ -269,12 +295,7 @@ void sa_kinematics_dir(const sa_params *p, const double q[SA_NQ],
                 d->t_tip[c] = tan[c].e2;
         }
     }
-    for (c = 0; c < 3; ++c) {
-        d->J[c][SA_XB] = 0.0;
-        d->J[c][SA_YB] = 0.0;
-        for (i = 0; i < 4; ++i)
-            d->J[c][2 + i] = H[c][0] * sec.D[0][i] + H[c][1] * sec.D[1][i] + H[c][2] * sec.D[2][i];
-    }
+    chain_rule(&sec, H, 0, d->J);
 
     for (i = 0; i < SA_NBODY; ++i) {
         const double frac = (double)i / (double)(SA_NBODY - 1);
@@ -284,6 +305,56 @@ void sa_kinematics_dir(const sa_params *p, const double q[SA_NQ],
         d->body[i][0] = dq[SA_XB] + b[0].e1;
         d->body[i][1] = dq[SA_YB] + b[1].e1;
         d->body[i][2] = b[2].e1;
+    }
+}
+
+void sa_body_jacobian(const sa_params *p, const double q[SA_NQ], double J_body[SA_NBODY][3][SA_NQ])
+{
+    section sec;
+    double kx, ky, l, du[3][3];
+    int c, i;
+
+    section_of(p, &sec);
+    curvature_length(p, &sec, q, &kx, &ky, &l);
+    for (i = 0; i < SA_NBODY; ++i) {
+        /* the point at s = frac l: e1 = d/dk_x, e2 = d/dk_y; then e1 = d/dl
+         * (ds/dl = frac).  frac = 1 is sa_kinematics' J, operation for operation. */
+        const double frac = body_fraction(i);
+        sa_hd pt[3], ptl[3];
+        arm_point(hd_make(kx, 1.0, 0.0, 0.0), hd_make(ky, 0.0, 1.0, 0.0), hd_const(l * frac), pt, NULL);
+        arm_point(hd_const(kx), hd_const(ky), hd_make(l * frac, frac, 0.0, 0.0), ptl, NULL);
+        for (c = 0; c < 3; ++c) {
+            du[c][0] = pt[c].e1;
+            du[c][1] = pt[c].e2;
+            du[c][2] = ptl[c].e1;
+        }
+        chain_rule(&sec, du, 1, J_body[i]);
+    }
+}
+
+void sa_body_jacobian_dir(const sa_params *p, const double q[SA_NQ], const double dq[SA_NQ],
+                          double dJ_body[SA_NBODY][3][SA_NQ])
+{
+    section sec;
+    double kx, ky, l, w[3], H[3][3];
+    int a, c, i;
+
+    section_of(p, &sec);
+    curvature_length(p, &sec, q, &kx, &ky, &l);
+    shape_direction(&sec, dq, w);
+    for (i = 0; i < SA_NBODY; ++i) {
+        /* e1 = unit direction a in (k_x, k_y, l), e2 = w, with s = frac l:
+         * the e1e2 part is the derivative of column a of d body_i / du along w */
+        const double frac = body_fraction(i);
+        for (a = 0; a < 3; ++a) {
+            sa_hd pt[3];
+            arm_point(hd_make(kx, a == 0 ? 1.0 : 0.0, w[0], 0.0),
+                      hd_make(ky, a == 1 ? 1.0 : 0.0, w[1], 0.0),
+                      hd_make(l * frac, a == 2 ? frac : 0.0, w[2] * frac, 0.0), pt, NULL);
+            for (c = 0; c < 3; ++c)
+                H[c][a] = pt[c].e12;
+        }
+        chain_rule(&sec, H, 0, dJ_body[i]);
     }
 }
 
@@ -389,6 +460,7 @@ void sa_point_dir(const sa_params *p, const double q[SA_NQ], const double u[SA_N
     memcpy(d->q, dq, sizeof d->q);
     sa_actuator_derivative_dir(p, q, u, dq, du, d->der);
     sa_kinematics_dir(p, q, dq, &d->kin);
+    sa_body_jacobian_dir(p, q, dq, d->J_body);
 }
 
 void sa_state_nominals(const sa_params *p, double x[SA_NQ])
@@ -541,7 +613,7 @@ int sa_check_value(const char *name, size_t index1, double v, char *msg, size_t 
     if (!what)
         return 0;
     if (msg && n > 0) {
-        sa_element_name(name, 0, index1, el, sizeof el);
+        sa_element_name(name, 0, 0, index1, el, sizeof el);
         sa_format_double(v, val, sizeof val);
         if (unit) {
             sa_format_double(lo, a, sizeof a);

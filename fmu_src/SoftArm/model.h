@@ -19,6 +19,8 @@
  *   theta = kappa l,  g1 = (1 - cos theta)/theta^2,  g2 = sin theta / theta
  *   arm frame: x = k_x l^2 g1, y = k_y l^2 g1, z = l g2
  *   world:     x_tip = [x_b, y_b, 0] + arm;  body point at s: l -> s
+ *   J = d x_tip / d q, J_body[k] = d body[k] / d q: chain rule through
+ *   (k_x, k_y, l), whose map from (f1, f2, f3, p) is constant
  *   tip tangent t = (k_x l g2, k_y l g2, cos theta)
  *
  * cos(2 pi i/3) and sin(2 pi i/3) are used with their exact values
@@ -39,8 +41,10 @@
 
 #include <stddef.h>
 
+#include "vr.h" /* SOFTARM_N_BODY, from softarm_fmu/variables.py (plain defines, no FMI) */
+
 #define SA_NQ 6        /* actuator coordinates */
-#define SA_NBODY 11    /* backbone samples s = l i/10, i = 0..10 */
+#define SA_NBODY SOFTARM_N_BODY /* backbone samples s = l i/(SA_NBODY - 1), i = 0..SA_NBODY-1 */
 
 /* Indices into q. */
 enum { SA_XB = 0, SA_YB = 1, SA_F1 = 2, SA_F2 = 3, SA_F3 = 4, SA_P = 5 };
@@ -74,6 +78,9 @@ typedef struct {
     double q[SA_NQ];              /* actuator states */
     double der[SA_NQ];            /* dq/dt */
     sa_kin kin;                   /* configuration outputs */
+    /* d body[k] / d q (sa_body_jacobian), row-major; deferred: computed only
+     * when read (model_vars.h, SA_VAR_DEFERRED) */
+    double J_body[SA_NBODY][3][SA_NQ];
 } sa_point;
 
 /* The even shape functions of s = theta^2 and their first two derivatives
@@ -96,6 +103,18 @@ void sa_kinematics(const sa_params *p, const double q[SA_NQ], sa_kin *out);
  * returned as 0 there. */
 void sa_kinematics_dir(const sa_params *p, const double q[SA_NQ],
                        const double dq[SA_NQ], sa_kin *dout);
+
+/* The exact Jacobians of the backbone points, J_body[k][c][j] = d body[k][c]
+ * / d q[j] (hyper-dual: two passes per point).  The base point (k = 0) has
+ * the identity's base columns and 0 elsewhere; the tip (k = SA_NBODY - 1)
+ * equals sa_kin.J bit for bit (the same arithmetic). */
+void sa_body_jacobian(const sa_params *p, const double q[SA_NQ], double J_body[SA_NBODY][3][SA_NQ]);
+
+/* Directional derivative of J_body at q along dq (exact: second derivatives
+ * from the e1e2 parts, three hyper-dual passes per point); the tip row is
+ * sa_kinematics_dir's dJ. */
+void sa_body_jacobian_dir(const sa_params *p, const double q[SA_NQ], const double dq[SA_NQ],
+                          double dJ_body[SA_NBODY][3][SA_NQ]);
 
 /* Actuator dynamics at the current point: der[j] = dq_j/dt for set-points u,
  * saturated[j] = 1 if u_j was clamped or the rate limit is active.  Either
@@ -124,7 +143,7 @@ void sa_actuator_derivative_dir(const sa_params *p, const double q[SA_NQ],
 
 /* Directional derivative of every field of sa_point at (q, u) along
  * (dq, du): q along dq, der by sa_actuator_derivative_dir, kin by
- * sa_kinematics_dir. */
+ * sa_kinematics_dir, J_body by sa_body_jacobian_dir. */
 void sa_point_dir(const sa_params *p, const double q[SA_NQ], const double u[SA_NQ],
                   const double dq[SA_NQ], const double du[SA_NQ], sa_point *d);
 

@@ -15,7 +15,8 @@ typedef char sa_assert_nq[(SOFTARM_N_STATES == SA_NQ && SOFTARM_SIZE_q == SA_NQ
                            && SOFTARM_SIZE_saturated == SA_NQ) ? 1 : -1];
 typedef char sa_assert_kin[(SOFTARM_SIZE_J == 3 * SA_NQ && SOFTARM_N_BODY == SA_NBODY
                             && SOFTARM_SIZE_body == 3 * SA_NBODY && SOFTARM_SIZE_x_tip == 3
-                            && SOFTARM_SIZE_t_tip == 3) ? 1 : -1];
+                            && SOFTARM_SIZE_t_tip == 3
+                            && SOFTARM_SIZE_J_body == SA_NBODY * 3 * SA_NQ) ? 1 : -1];
 
 /* ---- getters: where each calculated variable comes from ---------------- */
 
@@ -30,33 +31,37 @@ static void get_x_tip(const sa_point *pt, double *v) { COPY(v, pt->kin.x_tip); }
 static void get_t_tip(const sa_point *pt, double *v) { COPY(v, pt->kin.t_tip); }
 static void get_J(const sa_point *pt, double *v) { COPY(v, pt->kin.J); }          /* row-major */
 static void get_body(const sa_point *pt, double *v) { COPY(v, pt->kin.body); }    /* row-major */
+static void get_J_body(const sa_point *pt, double *v) { COPY(v, pt->J_body); }    /* row-major */
 
-/* BIND_<variable>: columns (matrices), flags, getter (NULL: stored).  Every
- * variable of SOFTARM_VARIABLES needs one (a new variable fails to
- * compile until it is bound here).  Saturated is discrete: the glue stores
- * it where its FMI semantics say (see fmu_instance.c). */
-#define BIND_r 0, 0, NULL
-#define BIND_E 0, 0, NULL
-#define BIND_p0 0, 0, NULL
-#define BIND_l0 0, 0, NULL
-#define BIND_tau 0, 0, NULL
-#define BIND_rate_max 0, 0, NULL
-#define BIND_q_min 0, 0, NULL
-#define BIND_q_max 0, 0, NULL
-#define BIND_q_cmd 0, 0, NULL
-#define BIND_q 0, SA_VAR_STATE, get_q
-#define BIND_der_q 0, 0, get_der_q
-#define BIND_kappa 0, 0, get_kappa
-#define BIND_phi 0, 0, get_phi
-#define BIND_length 0, 0, get_length
-#define BIND_x_tip 0, 0, get_x_tip
-#define BIND_t_tip 0, 0, get_t_tip
-#define BIND_J SA_NQ, 0, get_J
-#define BIND_body 3, 0, get_body
-#define BIND_saturated 0, 0, NULL
+/* BIND_<variable>: columns (matrices), rows (3-D arrays), flags, getter
+ * (NULL: stored).  Every variable of SOFTARM_VARIABLES needs one (a new
+ * variable fails to compile until it is bound here).  Saturated is
+ * discrete: the glue stores it where its FMI semantics say (see
+ * fmu_instance.c).  J_body is deferred: 2 hyper-dual passes per backbone
+ * point, computed only when read. */
+#define BIND_r 0, 0, 0, NULL
+#define BIND_E 0, 0, 0, NULL
+#define BIND_p0 0, 0, 0, NULL
+#define BIND_l0 0, 0, 0, NULL
+#define BIND_tau 0, 0, 0, NULL
+#define BIND_rate_max 0, 0, 0, NULL
+#define BIND_q_min 0, 0, 0, NULL
+#define BIND_q_max 0, 0, 0, NULL
+#define BIND_q_cmd 0, 0, 0, NULL
+#define BIND_q 0, 0, SA_VAR_STATE, get_q
+#define BIND_der_q 0, 0, 0, get_der_q
+#define BIND_kappa 0, 0, 0, get_kappa
+#define BIND_phi 0, 0, 0, get_phi
+#define BIND_length 0, 0, 0, get_length
+#define BIND_x_tip 0, 0, 0, get_x_tip
+#define BIND_t_tip 0, 0, 0, get_t_tip
+#define BIND_J SA_NQ, 0, 0, get_J
+#define BIND_body 3, 0, 0, get_body
+#define BIND_J_body SA_NQ, 3, SA_VAR_DEFERRED, get_J_body
+#define BIND_saturated 0, 0, 0, NULL
 
 static const sa_var VARS[] = {
-    {"time", SOFTARM_VR_time, 1, SA_T_FLOAT64, SA_C_INDEPENDENT, SA_V_CONTINUOUS, 0, 0, NULL},
+    {"time", SOFTARM_VR_time, 1, SA_T_FLOAT64, SA_C_INDEPENDENT, SA_V_CONTINUOUS, 0, 0, 0, NULL},
 #define SA_X(cident, name, vr, size, T, C, V) \
     {name, vr, size, SA_T_##T, SA_C_##C, SA_V_##V, BIND_##cident},
     SOFTARM_VARIABLES(SA_X)
@@ -93,9 +98,9 @@ const sa_var *sa_var_at_base(unsigned vr)
 void sa_var_element_name(const sa_var *v, unsigned elem, char *buf, size_t n)
 {
     if (!v)
-        sa_element_name(NULL, 0, 0, buf, n);
+        sa_element_name(NULL, 0, 0, 0, buf, n);
     else
-        sa_element_name(v->name, v->cols, v->size == 1 ? 0 : (size_t)elem + 1, buf, n);
+        sa_element_name(v->name, v->rows, v->cols, v->size == 1 ? 0 : (size_t)elem + 1, buf, n);
 }
 
 /* ---- storage <-> model ------------------------------------------------- */
@@ -112,12 +117,22 @@ void sa_load_params(const double real[SOFTARM_N_FLOAT64], sa_params *p)
     memcpy(p->q_max, real + SOFTARM_VR_q_max, sizeof p->q_max);
 }
 
-void sa_store_calculated(const sa_point *pt, double real[SOFTARM_N_FLOAT64])
+int sa_var_calculated_in(const sa_var *v, unsigned which)
+{
+    return v->get && (which & ((v->flags & SA_VAR_DEFERRED) ? SA_CALC_DEFERRED : SA_CALC_EAGER));
+}
+
+void sa_store_calculated(const sa_point *pt, double real[SOFTARM_N_FLOAT64], unsigned which)
 {
     size_t i;
     for (i = 0; i < N_VARS; ++i)
-        if (VARS[i].get && VARS[i].type == SA_T_FLOAT64)
+        if (VARS[i].type == SA_T_FLOAT64 && sa_var_calculated_in(&VARS[i], which))
             VARS[i].get(pt, real + VARS[i].vr);
+}
+
+void sa_compute_deferred(const sa_params *p, const double q[SA_NQ], sa_point *pt)
+{
+    sa_body_jacobian(p, q, pt->J_body);
 }
 
 int sa_check_stored_values(const double real[SOFTARM_N_FLOAT64], char *msg, size_t n)

@@ -2,13 +2,13 @@
 #ifndef SOFTARM_VR_H
 #define SOFTARM_VR_H
 
-#define SOFTARM_N_FLOAT64 107  /* Float64 storage, index = value reference */
+#define SOFTARM_N_FLOAT64 305  /* Float64 storage, index = value reference */
 #define SOFTARM_N_BOOLEAN 6  /* Boolean storage, index = vr - SOFTARM_VR_BOOLEAN0 */
-#define SOFTARM_N_VARIABLES 20  /* incl. time */
+#define SOFTARM_N_VARIABLES 21  /* incl. time */
 #define SOFTARM_N_BODY 11
 #define SOFTARM_N_STATES 6
 #define SOFTARM_VR_time 0
-#define SOFTARM_VR_BOOLEAN0 107
+#define SOFTARM_VR_BOOLEAN0 305
 #define SOFTARM_VR_r 1
 #define SOFTARM_SIZE_r 1
 #define SOFTARM_VR_E 2
@@ -45,7 +45,9 @@
 #define SOFTARM_SIZE_J 18
 #define SOFTARM_VR_body 74
 #define SOFTARM_SIZE_body 33
-#define SOFTARM_VR_saturated 107
+#define SOFTARM_VR_J_body 107
+#define SOFTARM_SIZE_J_body 198
+#define SOFTARM_VR_saturated 305
 #define SOFTARM_SIZE_saturated 6
 
 /* Start values of the Float64 storage, indexed by value reference (0 where calculated) */
@@ -57,6 +59,39 @@
     1.0, 5.0, 5.0, 5.0, 250000.0, 0.0, \
     0.0, 0.5, 0.5, 0.5, 120000.0, 0.0, \
     0.0, 0.5, 0.5, 0.5, 120000.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
@@ -90,6 +125,7 @@
     X(t_tip, "t_tip", 53, 3, FLOAT64, OUTPUT, CONTINUOUS) \
     X(J, "J", 56, 18, FLOAT64, OUTPUT, CONTINUOUS) \
     X(body, "body", 74, 33, FLOAT64, OUTPUT, CONTINUOUS) \
-    X(saturated, "saturated", 107, 6, BOOLEAN, OUTPUT, DISCRETE)
+    X(J_body, "J_body", 107, 198, FLOAT64, OUTPUT, CONTINUOUS) \
+    X(saturated, "saturated", 305, 6, BOOLEAN, OUTPUT, DISCRETE)
 
 #endif /* SOFTARM_VR_H */

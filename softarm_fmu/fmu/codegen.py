@@ -74,4 +74,4 @@ def write_header(root: Path) -> Path:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    print(write_header(Path(__file__).resolve().parents[1]))
+    print(write_header(Path(__file__).resolve().parents[2]))

@@ -95,7 +95,8 @@ def knowns(v: Variable, k: int) -> list[Known]:
     (the parameters matter only in Initialization Mode).  The list follows
     docs/model.md#kinematics and #actuator-dynamics: the curvature vector depends on the tendon tensions,
     the length also on the pressure, the tip and the backbone translate with
-    the base; ``J``'s base columns are constant (1 or 0); each actuator state
+    the base; the base columns of ``J`` and ``J_body`` are constant (1 or 0), and so is
+    ``J_body`` at the base point; each actuator state
     derivative depends on its own actuator only.
 
     Parameters
@@ -138,6 +139,11 @@ def knowns(v: Variable, k: int) -> list[Known]:
         point, axis = divmod(k, 3)
         base = [("q", axis)] if axis < 2 else []
         out = base + (_shape_knowns() if point > 0 else [])
+    elif name == "J_body":
+        # as J, point by point: the base columns are constant (1 or 0), and so is
+        # the whole of point 0 (the base, s = 0)
+        point, col = k // (v.shape[1] * v.shape[2]), k % v.shape[2]
+        out = [] if col < 2 or point == 0 else _shape_knowns()
     else:
         raise BuildError(
             f"variable {name!r} (causality {v.causality!r}) has no declared dependencies; "
@@ -242,10 +248,10 @@ def _unit_note(v: Variable) -> str:
     if v.type != "Float64" or v.common_unit() is not None:
         return ""
     units = list(v.units)
-    if len(v.shape) == 2:
-        rows, cols = v.shape
+    if len(v.shape) >= 2:  # the same units in every row (last index)
+        cols = v.shape[-1]
         row = units[:cols]
-        if all(units[i * cols:(i + 1) * cols] == row for i in range(rows)):
+        if all(units[i:i + cols] == row for i in range(0, len(units), cols)):
             return f" [no unit attribute: mixed units; each row: {', '.join(row)}]"
     return f" [no unit attribute: mixed units; elements: {', '.join(units)}]"
 

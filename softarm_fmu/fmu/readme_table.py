@@ -26,10 +26,10 @@ def _units(v: Variable) -> str:
     common = v.common_unit()
     if common is not None:
         return common
-    if len(v.shape) == 2:
-        rows, cols = v.shape
+    if len(v.shape) >= 2:  # the same units in every row (last index)
+        cols = v.shape[-1]
         row = v.units[:cols]
-        if all(v.units[i * cols:(i + 1) * cols] == row for i in range(rows)):
+        if all(v.units[i:i + cols] == row for i in range(0, v.size, cols)):
             return "each row: " + ", ".join(row)
     return ", ".join(v.units)
 

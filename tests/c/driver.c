@@ -607,6 +607,40 @@ static void test_physics(void)
                         CHECK(close_to(dk.body[i][c], (k1.body[i][c] - k2.body[i][c]) / (2 * t), 1e-6, 1.0),
                               "dbody[%d][%d]", i, c);
                 CHECK(close_to(dk.length, (k1.length - k2.length) / (2 * t), 1e-7, 1e-3), "dlength");
+                /* J_body: tip row = J and its directional derivative = dJ bit for bit; J_body v =
+                 * dbody; dJ_body vs central differences of J_body */
+                {
+                    static double jb[SA_NBODY][3][SA_NQ], jb1[SA_NBODY][3][SA_NQ], jb2[SA_NBODY][3][SA_NQ],
+                        djb[SA_NBODY][3][SA_NQ];
+                    double djbmax = 0.0;
+                    sa_body_jacobian(&p, q, jb);
+                    sa_body_jacobian(&p, qp, jb1);
+                    sa_body_jacobian(&p, qm, jb2);
+                    sa_body_jacobian_dir(&p, q, v, djb);
+                    for (c = 0; c < 3; ++c)
+                        for (j = 0; j < 6; ++j) {
+                            CHECK(jb[SA_NBODY - 1][c][j] == k.J[c][j], "J_body tip row = J [%d][%d]", c, j);
+                            CHECK(djb[SA_NBODY - 1][c][j] == dk.J[c][j], "dJ_body tip row = dJ [%d][%d]", c, j);
+                        }
+                    for (i = 0; i < SA_NBODY; ++i)
+                        for (c = 0; c < 3; ++c) {
+                            double jv = 0.0;
+                            for (j = 0; j < 6; ++j) {
+                                jv += jb[i][c][j] * v[j];
+                                djbmax = fmax(djbmax, fabs(djb[i][c][j]));
+                            }
+                            CHECK(close_to(dk.body[i][c], jv, 1e-13, fabs(v[0]) + fabs(v[1]) + 1e-3),
+                                  "dbody[%d][%d] = J_body v (config %d): %.17g vs %.17g", i, c, n, dk.body[i][c], jv);
+                        }
+                    for (i = 0; i < SA_NBODY; ++i)
+                        for (c = 0; c < 3; ++c)
+                            for (j = 0; j < 6; ++j) {
+                                const double fd = (jb1[i][c][j] - jb2[i][c][j]) / (2 * t);
+                                CHECK(fabs(fd - djb[i][c][j]) / (djbmax + 1e-300) < 1e-5,
+                                      "dJ_body[%d][%d][%d] vs central difference (config %d): %.17g vs %.17g",
+                                      i, c, j, n, djb[i][c][j], fd);
+                            }
+                }
                 if (q[2] == q[3] && q[3] == q[4]) {
                     CHECK(dk.kappa == 0.0 && dk.phi == 0.0, "d kappa, d phi = 0 at kappa = 0 (documented)");
                 } else if (k.kappa > 1e-2) {
