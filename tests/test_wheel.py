@@ -132,7 +132,10 @@ def _checkout_fig5(fmu: Path, out: Path) -> dict:
 def test_softarm_build_and_run_fig5_from_the_wheel(installed, fmu_paths, tmp_path):
     env = dict(installed["env"], SOFTARM_BUILD_DIR=str(tmp_path / "fmu"))
     printed = _run([installed["bin"] / "softarm", "build"], cwd=installed["work"], env=env).split()
-    assert [Path(p).name for p in printed] == ["SoftArm-fmi2.fmu", "SoftArm-fmi3.fmu"]
+    names = [Path(p).name for p in printed]
+    # every model of the package is built from the wheel's own sources: the plant first
+    assert names[:2] == ["SoftArm-fmi2.fmu", "SoftArm-fmi3.fmu"], names
+    assert {"SoftArmNav-fmi2.fmu", "SoftArmNav-fmi3.fmu"} <= set(names), names
     for p in printed:
         assert Path(p).is_file() and Path(p).parent == tmp_path / "fmu"
     out = tmp_path / "run"
