@@ -19,7 +19,7 @@ duration ``ceil(2.5 |goal - start tip| / v_d + 10 s)``, still moving).
 ``summary.json`` / the printed summary give per controller the success rate
 with its Wilson 95 % interval, the failure causes, the success per obstacle
 class and the number of runs that reached every goal *but* collided (the
-issue's claim: MFI never collides where it reports reaching the goal).
+claim that MFI never collides where it reports reaching the goal).
 """
 from __future__ import annotations
 
