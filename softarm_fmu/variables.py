@@ -84,6 +84,12 @@ class Variable:
         Base value reference (assigned by :func:`_layout`).
     derivative_of : str or None
         For a state derivative, the name of the state.
+    min, max : float or None
+        Declared bounds (scalar variables): written as ``min`` / ``max`` into both model
+        descriptions and, as ``SOFTARM_MIN_<name>`` / ``SOFTARM_MAX_<name>``, into ``vr.h``,
+        where the FMU's setters check them (an Error naming the value otherwise).  They are
+        numerical-safety bounds, far outside any arm the model describes; the toolbox's
+        own, tighter ranges for runs are ``softarm_fmu.sim.params.PLANT_BOUNDS``.
     """
 
     name: str
@@ -97,6 +103,8 @@ class Variable:
     initial: str | None = None
     derivative_of: str | None = None
     vr: int = field(default=-1)
+    min: float | None = None
+    max: float | None = None
 
     @property
     def size(self) -> int:
@@ -140,13 +148,13 @@ _DER_UNITS = _RATE_UNITS
 
 _DECLARED: tuple[Variable, ...] = (
     Variable("r", "Float64", "parameter", "fixed", (), ("m",),
-             "cross-sectional radius (tendon offset)", (TABLE1["r"],), "exact"),
+             "cross-sectional radius (tendon offset)", (TABLE1["r"],), "exact", min=1e-9, max=1e3),
     Variable("E", "Float64", "parameter", "fixed", (), ("Pa",),
-             "Young's modulus of the arm", (TABLE1["E"],), "exact"),
+             "Young's modulus of the arm", (TABLE1["E"],), "exact", min=1.0, max=1e13),
     Variable("p0", "Float64", "parameter", "fixed", (), ("Pa",),
-             "initial (relaxed) pressure", (TABLE1["p0"],), "exact"),
+             "initial (relaxed) pressure", (TABLE1["p0"],), "exact", min=-1e10, max=1e10),
     Variable("l0", "Float64", "parameter", "fixed", (), ("m",),
-             "initial (relaxed) length", (TABLE1["l0"],), "exact"),
+             "initial (relaxed) length", (TABLE1["l0"],), "exact", min=1e-9, max=1e3),
     Variable("tau", "Float64", "parameter", "fixed", (6,), _rep("s", 6),
              "actuator time constants; 0 = ideal actuator", TAU_DEFAULT, "exact"),
     Variable("rate_max", "Float64", "parameter", "fixed", (6,), _RATE_UNITS,

@@ -160,13 +160,14 @@ void sa_actuator_step(const sa_params *p, const double q0[SA_NQ],
                       int saturated[SA_NQ]);
 
 /* Physical bounds of the parameters and states (SI units; sa_check_value). */
-#define SA_R_MIN 1e-9     /* r [m] */
-#define SA_R_MAX 1e3
-#define SA_E_MIN 1.0      /* E [Pa] */
-#define SA_E_MAX 1e13
-#define SA_L0_MIN 1e-9    /* l0 [m] */
-#define SA_L0_MAX 1e3
-#define SA_P_MAX 1e10     /* |p0|, |p|, |q_min[6]|, |q_max[6]| [Pa] */
+/* r, E, l0, p0: declared in softarm_fmu/variables.py (min/max), generated into vr.h */
+#define SA_R_MIN SOFTARM_MIN_r     /* r [m] */
+#define SA_R_MAX SOFTARM_MAX_r
+#define SA_E_MIN SOFTARM_MIN_E     /* E [Pa] */
+#define SA_E_MAX SOFTARM_MAX_E
+#define SA_L0_MIN SOFTARM_MIN_l0   /* l0 [m] */
+#define SA_L0_MAX SOFTARM_MAX_l0
+#define SA_P_MAX SOFTARM_MAX_p0    /* |p0|, |p|, |q_min[6]|, |q_max[6]| [Pa] */
 #define SA_XY_MAX 1e6     /* |x_b|, |y_b| and their range [m] */
 #define SA_F_MAX 1e9      /* |f_i| and their range [N] */
 

@@ -36,6 +36,10 @@ def vr_header() -> str:
     ]
     b0 = min(v.vr for v in VARIABLES if v.type == "Boolean")
     lines.append(f"#define SOFTARM_VR_BOOLEAN0 {b0}")
+    for v in VARIABLES:  # declared bounds, checked by the setters
+        for kind, x in (("MIN", v.min), ("MAX", v.max)):
+            if x is not None:
+                lines.append(f"#define SOFTARM_{kind}_{c_identifier(v.name)} {float(x)!r}")
     for v in VARIABLES:
         cid = c_identifier(v.name)
         lines.append(f"#define SOFTARM_VR_{cid} {v.vr}")

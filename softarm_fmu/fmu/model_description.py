@@ -338,6 +338,11 @@ def _fmi2_interfaces(root: ET.Element, sources: Sequence[str]) -> None:
                 ET.SubElement(files, "File", name=s)
 
 
+def _bounds(v: Variable) -> dict[str, str]:
+    """``min`` / ``max`` attributes of a variable's declared bounds (none where not declared)."""
+    return {k: _fmt(x) for k, x in (("min", v.min), ("max", v.max)) if x is not None}
+
+
 def _fmi2_variables(root: ET.Element, index: dict[tuple[str, int], int]) -> None:
     mv = ET.SubElement(root, "ModelVariables")
     for v in VARIABLES:
@@ -353,6 +358,7 @@ def _fmi2_variables(root: ET.Element, index: dict[tuple[str, int], int]) -> None
                     t["derivative"] = str(index[(v.derivative_of, k)])
                 if v.start is not None:
                     t["start"] = _fmt(v.start[k])
+                t.update(_bounds(v))
                 ET.SubElement(sv, "Real", t)
             elif v.type == "Boolean":
                 t = {}
@@ -448,6 +454,7 @@ def _fmi3_variables(root: ET.Element) -> None:
                 attrs["derivative"] = str(by_name(v.derivative_of).vr)
             if v.start is not None:
                 attrs["start"] = " ".join(_fmt(x) for x in v.start)
+            attrs.update(_bounds(v))
         elif v.type == "Boolean":
             if v.start is not None:
                 attrs["start"] = " ".join("true" if x else "false" for x in v.start)
