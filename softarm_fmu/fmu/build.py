@@ -449,7 +449,8 @@ def cli_build(args: argparse.Namespace) -> int:
     ``args.model``: ``"SoftArm"`` (the plant; the default when the namespace has no
     ``model``), ``"SoftArmNav"`` (the controller FMU, :mod:`.nav_build`),
     ``"SoftArmSupply"`` (the pneumatic supply, :mod:`.supply_build`) or ``"all"`` (the
-    command line's default: plant, controller, supply, per FMI version).
+    command line's default: the plant in every requested FMI version, then the controller,
+    then the supply).
     """
     from .nav_build import build_nav_fmu
     from .supply_build import build_supply_fmu
@@ -461,7 +462,7 @@ def cli_build(args: argparse.Namespace) -> int:
                 "all": [build_fmu, build_nav_fmu, build_supply_fmu]}
     if model not in builders:
         raise BuildError(f"unknown model {model!r}; expected one of {list(builders)}")
-    for v in versions:
-        for b in builders[model]:
+    for b in builders[model]:  # model by model (the plant first), each in every requested FMI version
+        for v in versions:
             print(b(v, getattr(args, "out", None), force=bool(getattr(args, "force", False))))
     return 0
