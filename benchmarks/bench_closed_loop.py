@@ -2,7 +2,8 @@
 
 Run on demand (not a test)::
 
-    python benchmarks/bench_closed_loop.py [--scenario fig7] [--fmi 2] [--repeat 5]
+    python benchmarks/bench_closed_loop.py [--scenario fig7] [--fmi 2] [--repeat 5] [--avoidance tip|body]
+                                           [--fmu PATH]
 
 What it measures, each repeated ``--repeat`` times in this one process pinned to
 one CPU (``os.sched_setaffinity``, where available):
@@ -17,8 +18,12 @@ one CPU (``os.sched_setaffinity``, where available):
 3. **controller only** — ``Controller.step`` replayed on the inputs recorded in (1),
    without the FMU.
 
+``--avoidance body`` measures whole-body avoidance (docs/body_avoidance.md): the loop
+then also reads ``phi``, ``length`` and ``J_body`` from the plant.  The load average
+before and after is printed: the machine may be shared.
+
 Target: at least 5,000 closed-loop steps/s, i.e. 100 x real time at
-dt = 0.02 s.
+dt = 0.02 s, in either mode.
 """
 from __future__ import annotations
 
@@ -62,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controller", default="mfi", choices=["mfi", "efp"])
     ap.add_argument("--fmi", type=int, default=2, choices=[2, 3])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--avoidance", default="tip", choices=["tip", "body"])
+    ap.add_argument("--fmu", default=None, help="this plant FMU instead of the built one")
     args = ap.parse_args(argv)
 
     from softarm_fmu.fmu.build import build_fmu
@@ -72,15 +79,20 @@ def main(argv: list[str] | None = None) -> int:
     from softarm_fmu.world.scenario import load_scenario
 
     pin = _pin_one_core()
-    fmu = load_fmu(build_fmu(args.fmi))
+    load0 = os.getloadavg() if hasattr(os, "getloadavg") else None
+    fmu = load_fmu(args.fmu or build_fmu(args.fmi))
+    av = args.avoidance
     sc = load_scenario(args.scenario)
-    print(f"closed-loop benchmark: scenario {sc.name}, controller {args.controller}, FMI {args.fmi}.0 "
+    print(f"closed-loop benchmark: scenario {sc.name}, controller {args.controller}, {av} avoidance, "
+          f"FMI {fmu.fmi_version}.0 "
           f"({fmu.path.name}), {args.repeat} repeats, {pin}")
+    if load0 is not None:
+        print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} on {os.cpu_count()} CPUs")
     print(f"python {platform.python_version()} on {platform.machine()}, {platform.processor() or platform.system()}")
 
     rates, outcome = [], None
     for _ in range(args.repeat):
-        outcome = execute(sc, args.controller, fmu=fmu)
+        outcome = execute(sc, args.controller, fmu=fmu, avoidance=av)
         rates.append(outcome.result.steps / outcome.result.wall_time_s)
     m = outcome.metrics
     print(f"1. closed loop: {outcome.result.steps} steps ({outcome.result.sim_time_s:.2f} s simulated, "
@@ -95,14 +107,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"2. FMU + master only (constant set-point): median {statistics.median(fr):,.0f} steps/s")
 
     rec = outcome.result.rec
-    make = _default_controller_factory(args.controller, Gains(), sc)
+    make = _default_controller_factory(args.controller, Gains(), sc, av)
     cr = []
     for _ in range(args.repeat):
         ctrl = make(outcome.result.plant)
         ctrl.reset(rec.q[0].copy(), rec.x_tip[0].copy())
+        ins = [rec.channels[name] for name in ctrl.inputs]
         t0 = time.perf_counter()
         for k in range(n):
-            ctrl.step(rec.q[k], rec.x_tip[k], rec.J[k], float(rec.kappa[k]))
+            ctrl.step(*[a[k] for a in ins])
         cr.append(n / (time.perf_counter() - t0))
     print(f"3. controller only (replayed inputs): median {statistics.median(cr):,.0f} steps/s")
     per_step = 1e6 / statistics.median(rates)
@@ -110,6 +123,9 @@ def main(argv: list[str] | None = None) -> int:
           f"+ controller {1e6 / statistics.median(cr):.1f} us (+ interaction)")
     ok = statistics.median(rates) >= 5000
     print(f"target >= 5,000 steps/s: {'met' if ok else 'NOT met'}")
+    if load0 is not None:
+        l1 = os.getloadavg()
+        print(f"load average after: {l1[0]:.2f} {l1[1]:.2f} {l1[2]:.2f}")
     return 0
 
 

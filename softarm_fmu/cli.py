@@ -32,6 +32,13 @@ def _add_params(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_avoidance(p: argparse.ArgumentParser, both: bool = False) -> None:
+    p.add_argument("--avoidance", choices=["tip", "body", *(["both"] if both else [])], default=None,
+                   help="tip: the paper's (the tip only); body: the whole arm (docs/body_avoidance.md)"
+                        + ("; both: body and tip mode on the same seeds" if both else "")
+                        + ". Default body; a plant without the body outputs (J_body) runs tip mode with a note")
+
+
 def _add_dask(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dask", action="store_true",
                    help="run through dask.distributed on a LocalCluster of --workers processes "
@@ -68,6 +75,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--fmu", default=None, help="use this FMU (same interface) instead of the built one")
     p.add_argument("--out", default=None, help="output folder (default: out/run/SCENARIO-CONTROLLER)")
     p.add_argument("--no-plots", action="store_true", help="skip the pictures")
+    _add_avoidance(p)
     p.set_defaults(func=_lazy("softarm_fmu.sim.commands:cli_run"))
 
     p = sub.add_parser("demo", help="the main job: build, validate and co-simulate the demo scenarios")
@@ -78,8 +86,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=100, help="number of environments (default 100)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
     p.add_argument("--fmi", choices=["2", "3"], default="2")
-    p.add_argument("--env", choices=["paper", "clutter"], default="paper",
-                   help="environment distribution (default paper; clutter: the first generator)")
+    p.add_argument("--env", choices=["mixed", "paper", "clutter", "body"], default="mixed",
+                   help="environment distribution (default mixed: every obstacle kind; paper: the paper's "
+                        "kinds; clutter: the first generator; body: obstacles where the body sweeps)")
+    p.add_argument("--controller", choices=["mfi", "efp", "both"], default="both",
+                   help="controllers to run (default both)")
+    _add_avoidance(p, both=True)
     _add_params(p)
     p.add_argument("--out", default=None, help="output folder (default: out/bench)")
     _add_dask(p)

@@ -285,7 +285,7 @@ def test_cli_bench_writes_csv_and_summary(tmp_path: Path, fmu_paths, capsys, mon
     orig = bench.generate
     monkeypatch.setattr(bench, "generate", lambda seed, spec="paper", duration=None: orig(seed, spec, duration=2.0))
     out = tmp_path / "bench"
-    rc = main(["bench", "--seeds", "2", "--workers", "1", "--out", str(out)])
+    rc = main(["bench", "--seeds", "2", "--workers", "1", "--env", "paper", "--avoidance", "tip", "--out", str(out)])
     assert rc == 0
     text = capsys.readouterr().out
     assert "MFI: success" in text and "Wilson 95 %" in text and "timeout 2" in text
@@ -301,3 +301,20 @@ def test_cli_bench_writes_csv_and_summary(tmp_path: Path, fmu_paths, capsys, mon
     envs = json.loads((out / "environments.json").read_text())
     assert [e["scenario"]["name"] for e in envs] == ["bench-paper-0", "bench-paper-1"]
     assert [e["kinds"] for e in envs] == [list(bench.generate(s).kinds) for s in (0, 1)]
+
+
+def test_cli_bench_defaults_to_the_mixed_scenes_in_body_mode(tmp_path: Path, fmu_paths, capsys, monkeypatch) -> None:
+    from softarm_fmu.cli import main
+
+    orig = bench.generate
+    monkeypatch.setattr(bench, "generate", lambda seed, spec="paper", duration=None: orig(seed, spec, duration=1.0))
+    out = tmp_path / "bench"
+    assert main(["bench", "--seeds", "1", "--workers", "1", "--controller", "mfi", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "mixed distribution" in text and "avoidance: body" in text and "MFI (body avoidance): success" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["mode"] == "body" and summary["distribution"] == "mixed" and summary["modes"] == ["body"]
+    with open(out / "runs.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["avoidance"] for r in rows] == ["body", "tip"]  # the obstacle-free reference runs tip mode
+    assert {"collision_part", "closest_approach_s"} <= set(rows[0])

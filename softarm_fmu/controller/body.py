@@ -89,6 +89,10 @@ __all__ = [
     "MU2",
     "GOLDEN_TOL",
     "TIP_END",
+    "approach_limit",
+    "safety_correction",
+    "D_STOP",
+    "K_SAFE",
 ]
 
 #: Damping ``mu^2`` of the body correction's least squares (range-scaled units^2).
@@ -139,12 +143,15 @@ class BodyReading:
     r_o : tuple of 3 float
         From the arc point to the obstacle's closest surface point (into the
         material when the point is inside a solid); ``|r_o| < r_l``.
+    inside : bool
+        The arc point (the centre line) is inside the solid.
     """
 
     index: int
     s: float
     point: tuple[float, float, float]
     r_o: tuple[float, float, float]
+    inside: bool = False
 
     @property
     def distance(self) -> float:
@@ -263,7 +270,7 @@ class BodySensor:
             p = arc_point(bx, by, kappa, phi, s)
             d, rx, ry, rz = _signed(ob, p)
             if abs(d) < self.r_l:
-                out.append(BodyReading(m, s, p, (rx, ry, rz)))
+                out.append(BodyReading(m, s, p, (rx, ry, rz), d < 0.0))
         out.sort(key=lambda b: b.distance)
         return out
 
@@ -403,3 +410,97 @@ def guarded_correction(J: ArrayLike, s: ArrayLike, A: ArrayLike, e: ArrayLike, q
     assert dq is not None
     alpha = limit_scale(q_cmd, qdot0, dq, dt, lo, hi)
     return alpha * dq, alpha, blocked
+
+
+# --------------------------------------------------------------------------- safety layer
+
+#: Safety layer: clearance of the tube [m] at which a body point may no longer approach.
+D_STOP = 0.004
+#: Safety layer: gain [1/s] of the allowed approach speed ``K_SAFE (d - D_STOP)``.
+K_SAFE = 2.0
+#: Relative damping of the safety layer's tip restoration (of the trace of ``J_s P J_s^T``).
+MU2_SAFE = 1e-7
+#: Constraint directions below this fraction of the largest singular value are dropped.
+RCOND_SAFE = 1e-6
+
+
+def approach_limit(d: float, d_stop: float = D_STOP, k: float = K_SAFE) -> float:
+    """Largest speed [m/s] a body point at tube clearance ``d`` may approach its obstacle with.
+
+    ``k (d - d_stop)``: the velocity damper of Faverjon and Tournassoud -- the
+    clearance can shrink at most exponentially towards ``d_stop`` (rate ``k``);
+    below ``d_stop`` it is negative, the point must move away.
+    """
+    return k * (d - d_stop)
+
+
+def safety_correction(J: ArrayLike, s: ArrayLike, N: ArrayLike, deficit: ArrayLike,
+                      q_cmd: Sequence[float], qdot: Sequence[float], dt: float,
+                      lo: Sequence[float], hi: Sequence[float], mu2: float = MU2_SAFE,
+                      passes: int = 4) -> tuple[NDArray[np.float64] | None, int]:
+    """Task-priority inversion: the body's constraints first, the tip task in their null space.
+
+    Parameters
+    ----------
+    J : (3, 6) array
+        Tip Jacobian.
+    s : (6,) array
+        Actuator scales (``q_max - q_min``).
+    N : (m, 6) array
+        One row per active constraint: ``n_i^T J_i`` (unit normal towards the obstacle
+        times the arc point's Jacobian), so ``N qdot`` are the approach speeds.
+    deficit : (m,) array
+        How much each approach speed must drop (``n_i . v_i - approach_limit(d_i) > 0``).
+    q_cmd, qdot, dt, lo, hi
+        Set-points, the step's actuator velocity, period and the bounds the corrected
+        set-points must keep (``q_cmd + (qdot + dq) dt`` in ``[lo, hi]``).
+
+    Returns
+    -------
+    (dq, blocked)
+        ``dq`` (6,) such that ``N (qdot + dq) = N qdot - deficit`` with the smallest
+        range-scaled norm, plus the tip's restoration in the null space of
+        ``N``: ``dq = S (d1 + (J_s P)^+ (-J_s d1))``, ``d1 = A^+ deficit``,
+        ``A = N S``, ``P = I - A^+ A`` (pseudo-inverse by SVD, directions below
+        ``RCOND_SAFE`` of the largest dropped; the restoration damped by ``mu2`` of its
+        trace) -- so the tip velocity changes only as much as the constraints force it to.  Actuators that would leave ``[lo, hi]`` are taken out
+        (their scale set to 0) and the rest re-solves (the correction is re-distributed).
+        ``None`` when no correction within the bounds exists; ``blocked``: bit mask.
+    """
+    Jm = np.asarray(J, dtype=float)
+    Nm = np.atleast_2d(np.asarray(N, dtype=float))
+    e = -np.asarray(deficit, dtype=float)
+    sc = np.array(s, dtype=float)
+    blocked = 0
+    m = Nm.shape[0]
+    for _ in range(passes):
+        A = Nm * sc
+        Js = Jm * sc
+        if not np.all(np.isfinite(A)):
+            return None, blocked
+        U, sv, Vt = np.linalg.svd(A, full_matrices=False)
+        if sv.size == 0 or not sv[0] > 0.0:
+            return None, blocked
+        keep = sv > RCOND_SAFE * sv[0]
+        Vr = Vt[keep].T
+        d1 = Vr @ ((U[:, keep].T @ e) / sv[keep])
+        P = np.eye(6) - Vr @ Vr.T  # the exact null space of the constraints kept
+        B = Js @ P
+        M = B @ B.T
+        M[np.diag_indices(3)] += mu2 * max(1e-300, float(np.trace(M)))
+        d2 = B.T @ np.linalg.solve(M, -(Js @ d1))
+        dq = sc * (d1 + d2)
+        new = 0
+        for j in range(6):
+            if blocked >> j & 1:
+                continue
+            u = q_cmd[j] + (qdot[j] + dq[j]) * dt
+            if (dq[j] > 0.0 and u > hi[j]) or (dq[j] < 0.0 and u < lo[j]):
+                new |= 1 << j
+        if not new:
+            return dq, blocked
+        blocked |= new
+        for j in range(6):
+            if new >> j & 1:
+                sc[j] = 0.0
+    return None, blocked

@@ -16,7 +16,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .avoidance import EFP_CAP, HEAD_ON_RULES, MFI_CURRENTS, CurrentMemory, efp_force, mfi_turn
-from .body import TIP_END, BodyReading, BodySensor, guarded_correction, jacobian_at
+from .body import (D_STOP, K_SAFE, TIP_END, BodyReading, BodySensor, approach_limit, guarded_correction,
+                   jacobian_at, safety_correction)
 from ..errors import ParameterError, ScenarioError
 from .gains import Gains
 from .navigation import go_to_goal_force
@@ -35,6 +36,10 @@ REACHED_SPEED_FRACTION = 0.2
 WINDUP_MARGIN = 0.1
 #: Body mode: body readings at this length fraction or above also act on the tip's velocity.
 DISTAL = 0.5
+#: Body mode, PD-stop zone: clearance [m] the straight way to the goal must leave the tube
+#: for the tip's field to fade out, and the width of the fade (:meth:`Controller._goal_in_front`).
+GOAL_CLEAR_M = 0.003
+GOAL_CLEAR_RAMP_M = 0.005
 #: Avoidance modes: the paper's (tip only) and the whole body (docs/body_avoidance.md).
 AVOIDANCE_MODES: tuple[str, ...] = ("tip", "body")
 #: Plant outputs :meth:`Controller.step` reads, in its argument order, per avoidance mode.
@@ -147,6 +152,11 @@ class Controller:
         The head-on rule of the tip's MFI field: the project's cone (default) or the
         author's code's (reuse the last current, no field before one exists).  Body
         readings keep the project's rule.  A sensitivity variant.
+    safety : bool
+        Body mode: the safety layer (default on): a body point closer to an obstacle
+        than its approach limit allows takes priority over the tip task
+        (:func:`~softarm_fmu.controller.body.safety_correction`, docs/body_avoidance.md).
+        ``False``: the far-field null-space correction only (an ablation).
 
     Notes
     -----
@@ -198,7 +208,7 @@ class Controller:
     def __init__(self, gains: Gains, plant: PlantInfo, goals: Sequence[Goal], sensor: Sensor,
                  kind: Literal["mfi", "efp"] = "mfi", clearance_radius: float | None = None,
                  avoidance: Literal["tip", "body"] = "tip", body_sensor: BodySensor | None = None,
-                 mfi_current: str = "eq12", head_on: str = "project") -> None:
+                 mfi_current: str = "eq12", head_on: str = "project", safety: bool = True) -> None:
         if kind not in ("mfi", "efp"):
             raise ParameterError(f"controller kind must be 'mfi' or 'efp', got {kind!r}")
         if mfi_current not in MFI_CURRENTS or head_on not in HEAD_ON_RULES:
@@ -208,6 +218,9 @@ class Controller:
         if avoidance not in AVOIDANCE_MODES:
             raise ParameterError(f"avoidance must be one of {list(AVOIDANCE_MODES)}, got {avoidance!r}")
         self.avoidance = avoidance
+        #: Body mode: the safety layer is on (docs/body_avoidance.md); False: far field only.
+        self.safety = bool(safety)
+        self._d_stop, self._k_safe = float(D_STOP), float(K_SAFE)
         #: Plant outputs passed to :meth:`step`, in order (what the master reads for it).
         self.inputs: tuple[str, ...] = STEP_INPUTS[avoidance]
         #: Declared telemetry channels (see :meth:`telemetry_values`).
@@ -265,6 +278,7 @@ class Controller:
         self._r_o: tuple[float, float, float] | None = None
         self._body_active: list[BodyReading] = []
         self._body_alpha = 1.0
+        self._safety_active = 0
         self._targets = TargetState()
         self._memory = CurrentMemory()
         self._k = 0
@@ -397,22 +411,25 @@ class Controller:
                 self._check_start(readings)
             self._distal_field(readings, float(length), xd, r_g)
         if r_o is not None:
-            if self.kind == "mfi":
+            w = self._goal_in_front(r_o, r_g) if self.avoidance == "body" else 1.0
+            if w <= 0.0:
+                pass  # body mode: the straight way to the goal keeps the tube clear of this obstacle
+            elif self.kind == "mfi":
                 # F_o dt = mfi_turn(xdot + F_tg dt) - (xdot + F_tg dt)
-                xd[0], xd[1], xd[2] = mfi_turn(r_o, xd, r_g, g.c, g.r_l, dt,
+                xd[0], xd[1], xd[2] = mfi_turn(r_o, xd, r_g, w * g.c if w < 1.0 else g.c, g.r_l, dt,
                                                radius=self.clearance_radius, current=self.mfi_current,
                                                head_on=self.head_on, memory=self._memory)
             else:
                 Fa = efp_force(r_o, g.c_e, g.r_l, self._efp_cap, radius=self.clearance_radius)
-                xd[0] += Fa[0] * dt
-                xd[1] += Fa[1] * dt
-                xd[2] += Fa[2] * dt
+                xd[0] += w * Fa[0] * dt
+                xd[1] += w * Fa[1] * dt
+                xd[2] += w * Fa[2] * dt
 
         # (4) redundancy resolution
         lam = g.lambda_
         qdot = resolve(Jl, self._s2, xd, self._z, lam)
         if self.avoidance == "body":
-            qdot = self._body_step(readings, float(length), J_body, Jl, qdot, r_g)
+            qdot = self._body_step(readings, float(length), J_body, Jl, qdot, r_g, ql)
         self._qdot = qdot
 
         # (5) null-space targets
@@ -432,6 +449,31 @@ class Controller:
             qc[j] = lo[j] if v < lo[j] else (hi[j] if v > hi[j] else v)
         self._k += 1
         return np.array(qc)
+
+    def _goal_in_front(self, r_o: tuple[float, float, float], r_g: tuple[float, float, float]) -> float:
+        """Body mode, PD-stop zone: weight in [0, 1] of the tip's field (0: not needed).
+
+        With ``n`` the unit vector from the tip to the sensed obstacle point, the
+        obstacle (convex) lies beyond the plane through that point normal to ``n``;
+        every point of the straight segment from the tip to the goal is then at least
+        ``|r_o| - max(0, r_g . n)`` from it.  Inside the PD-stop zone (``|r_g| < r_gl``,
+        where the tip goes straight to the goal) the field is faded out while that
+        bound leaves the tube a clearance of ``GOAL_CLEAR_M`` and more
+        (linearly over ``GOAL_CLEAR_RAMP_M``): near a goal beside an obstacle the
+        field would only turn the tip round the goal (it circles at a few mm).
+        Outside the zone: 1.
+        """
+        gg = r_g[0] * r_g[0] + r_g[1] * r_g[1] + r_g[2] * r_g[2]
+        if gg >= self.gains.r_gl * self.gains.r_gl:
+            return 1.0
+        rho = math.sqrt(r_o[0] * r_o[0] + r_o[1] * r_o[1] + r_o[2] * r_o[2])
+        if rho == 0.0:
+            return 1.0
+        g_n = max(0.0, (r_g[0] * r_o[0] + r_g[1] * r_o[1] + r_g[2] * r_o[2]) / rho)
+        spare = rho - g_n - float(self.plant.r) - GOAL_CLEAR_M
+        if spare <= 0.0:
+            return 1.0
+        return max(0.0, 1.0 - spare / GOAL_CLEAR_RAMP_M)
 
     def _check_start(self, readings: list[BodyReading]) -> None:
         """The start body must not touch an obstacle (its tube of radius ``r`` clear)."""
@@ -476,21 +518,24 @@ class Controller:
                 xd[2] += w * Fa[2] * dt
 
     def _body_step(self, readings: list[BodyReading], length: float, J_body: ArrayLike,
-                   Jl: Any, qdot0: list[float], r_g: tuple[float, float, float]) -> list[float]:
-        """Step 4b (body mode): the body readings' null-space correction of ``qdot0``."""
+                   Jl: Any, qdot0: list[float], r_g: tuple[float, float, float],
+                   ql: list[float]) -> list[float]:
+        """Step 4b (body mode): the far-field null-space correction of ``qdot0``, then the safety layer."""
         g = self.gains
         dt = g.dt
         self._body_active = []
         self._body_alpha = 1.0
+        self._safety_active = 0
         if not readings:
             return qdot0
         s_max = (1.0 - TIP_END) * length
-        rows, errs, used = [], [], []
+        rows, errs, used, jac = [], [], [], []
         q0 = np.asarray(qdot0)
         for rd in readings:
             if rd.s >= s_max:
                 continue  # the tip end: the tip's own sensor acts
             Ji = jacobian_at(J_body, rd.s / length if length > 0 else 0.0)
+            jac.append((rd, Ji))
             v = Ji @ q0
             if self.kind == "mfi":
                 v2 = mfi_turn(rd.r_o, v.tolist(), r_g, g.c, g.r_l, dt, radius=self.clearance_radius,
@@ -503,13 +548,55 @@ class Controller:
             rows.append(Ji)
             errs.append(e)
             used.append(rd)
-        if not rows:
-            return qdot0
-        delta, alpha, _ = guarded_correction(np.asarray(Jl, dtype=float), self._span, np.vstack(rows),
-                                             np.concatenate(errs), self._q_cmd, qdot0, dt,
-                                             self._t_lo, self._t_hi)
-        if delta is None:
-            return qdot0
-        self._body_alpha = alpha
-        self._body_active = used
-        return [qdot0[j] + float(delta[j]) for j in range(6)]
+        qdot = qdot0
+        if rows:
+            Jm = np.asarray(Jl, dtype=float)
+            delta, alpha, _ = guarded_correction(Jm, self._span, np.vstack(rows), np.concatenate(errs),
+                                                 self._q_cmd, qdot0, dt, self._t_lo, self._t_hi)
+            if delta is not None:
+                self._body_alpha = alpha
+                self._body_active = used
+                qdot = [qdot0[j] + float(delta[j]) for j in range(6)]
+        if self.safety and jac:
+            qdot = self._safety_step(jac, Jl, qdot, ql)
+        return qdot
+
+    def _safety_step(self, jac: list[tuple[BodyReading, NDArray[np.float64]]], Jl: Any, qdot: list[float],
+                     ql: list[float]) -> list[float]:
+        """The safety layer (docs/body_avoidance.md): a body point closer than it may be takes priority.
+
+        For every body reading, with ``n`` the unit vector towards the obstacle, ``d`` the
+        tube's clearance less what the set-points already sent but not yet reached will
+        still move the point towards it (``n . J_i (q_cmd - q)``, the actuators' lag), the
+        approach speed ``n . J_i qdot`` may be at most :func:`~softarm_fmu.controller.body.approach_limit`
+        ``(d)``.  The violated ones are corrected first
+        (:func:`~softarm_fmu.controller.body.safety_correction`), the tip task restored in
+        their null space; nothing changes while every limit holds.
+        """
+        r = float(self.plant.r)
+        qd = np.asarray(qdot)
+        lead = np.asarray(self._q_cmd) - np.asarray(ql)
+        Nrows, deficits, acting = [], [], []
+        for rd, Ji in jac:
+            rho = rd.distance
+            if rho <= 0.0:
+                continue
+            n = np.asarray(rd.r_o) / rho
+            a = n @ Ji
+            d = (-rho if rd.inside else rho) - r
+            d -= max(0.0, float(a @ lead))
+            excess = float(a @ qd) - approach_limit(d, self._d_stop, self._k_safe)
+            if excess > 0.0:
+                Nrows.append(a)
+                deficits.append(excess)
+                acting.append(rd)
+        if not Nrows:
+            return qdot
+        dq, _ = safety_correction(np.asarray(Jl, dtype=float), self._span, np.vstack(Nrows), deficits,
+                                  self._q_cmd, qdot, self.gains.dt, self.plant.q_min.tolist(),
+                                  self.plant.q_max.tolist())
+        if dq is None:
+            return qdot
+        self._safety_active = len(acting)
+        self._body_active = acting + [b for b in self._body_active if b not in acting]
+        return [qdot[j] + float(dq[j]) for j in range(6)]

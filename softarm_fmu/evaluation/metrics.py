@@ -509,6 +509,7 @@ def compute_metrics(
         m["closest_approach_s"] = tube.closest_s
         m["closest_approach_sigma"] = tube.closest_sigma
         m["closest_approach_time_s"] = tube.closest_time_s
+        m["closest_obstacle"] = tube.closest_obstacle
     elif n:
         m["min_tube_clearance_m"] = None
         m["collision_part"] = "none"

@@ -3,7 +3,8 @@
 * :func:`plot_snapshots` — 3-D snapshots of the arm body (a tube of radius ``r``
   around the backbone) at several instants, lighter to darker in time, with the
   obstacles (rectangles as polygons, spheres, boxes), the goals (red dots) and
-  the tip path, from one or two viewpoints, in the style of the paper's Fig. 5–7.
+  the tip path, from one or two viewpoints, in the style of the paper's Fig. 5–7; in body
+  mode the body points that avoided (telemetry ``body_point``) in magenta, large at a snapshot.
 * :func:`plot_actuators` — the six actuator traces (set-point sent ``q_cmd`` and
   state ``q``) against their limits ``q_min`` / ``q_max``.
 * :func:`plot_timeseries` — distance to the current goal, tip and body clearance,
@@ -23,7 +24,7 @@ import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
 __all__ = ["plot_snapshots", "plot_actuators", "plot_timeseries", "snapshot_indices", "tube_surface",
-           "draw_obstacles", "draw_footprints"]
+           "draw_obstacles", "draw_footprints", "avoiding_body_points"]
 
 _ACT_LABELS = ("base x [m]", "base y [m]", "tendon f1 [N]", "tendon f2 [N]", "tendon f3 [N]", "pressure p [Pa]")
 
@@ -160,6 +161,17 @@ def plot_snapshots(
         if n:
             ax.plot(tip[:, 0], tip[:, 1], tip[:, 2], color="tab:orange", lw=1.4, label="tip path")
             ax.plot(body[:, 0, 0], body[:, 0, 1], np.zeros(n), color="0.4", lw=1.0, ls="--", label="base path")
+        bp = avoiding_body_points(rec)
+        if bp is not None:
+            pts, at = bp
+            if len(pts):
+                ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], color="magenta", s=4, alpha=0.5, depthshade=False,
+                           label="body point avoiding")
+            for k in idx:  # at a snapshot: the body point that avoids there, marked large
+                if at[k]:
+                    p = np.asarray(rec.channels["body_point"][k], dtype=float)
+                    ax.scatter([p[0]], [p[1]], [p[2]], color="magenta", edgecolor="k", s=60, marker="X",
+                               depthshade=False, zorder=11)
         ax.scatter(goals[:, 0], goals[:, 1], goals[:, 2], color="red", edgecolor="k", s=50, depthshade=False,
                    label="goals", zorder=10)
         for g, gp in enumerate(goals):
@@ -184,6 +196,20 @@ def plot_snapshots(
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def avoiding_body_points(rec: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """Body mode: the recorded body points that avoided (telemetry ``body_point``).
+
+    Returns ``(points (K, 3), mask (N,))`` -- the finite samples of ``body_point`` and
+    which samples have one -- or ``None`` when the recording has no such channel (tip mode).
+    """
+    ch = getattr(rec, "channels", None)
+    if ch is None or "body_point" not in ch:
+        return None
+    bp = np.asarray(ch["body_point"], dtype=float).reshape(-1, 3)
+    mask = np.all(np.isfinite(bp), axis=1)
+    return bp[mask], mask
 
 
 def draw_footprints(ax: Any, obstacles: Sequence[Any]) -> None:

@@ -79,9 +79,16 @@ def cli_run(args: argparse.Namespace) -> int:
         raise FMUError(f"--fmu {fmu!r} does not exist; expected an .fmu file with the SoftArm interface")
     out = Path(args.out) if args.out else _default_out("run", f"{sc.name}-{args.controller}")
     check_out_dir(out, allowed=RUN_FILES)
+    avoidance = getattr(args, "avoidance", None)
+    if avoidance is None:  # not asked: body where the plant has its outputs, else tip with a note
+        from .run import _fmu_file, resolve_avoidance
+
+        avoidance, note = resolve_avoidance(_fmu_file(fmu, int(args.fmi)), None)
+        if note:
+            print(f"softarm run: {note}", file=sys.stderr)
     try:
         m = run_scenario(sc, args.controller, int(args.fmi), args.param, args.ideal, fmu, out,
-                         plots=not args.no_plots, progress=sys.stderr.isatty())
+                         plots=not args.no_plots, progress=sys.stderr.isatty(), avoidance=avoidance)
     except RunIncomplete as exc:
         if exc.partial.result.rec.n == 0:
             kept = f"nothing was recorded; {out} is as it was"

@@ -43,7 +43,8 @@ from .params import PLANT_PREFIX, check_plant_parameters, parse_params
 from .results import RUN_FILES, write_outputs
 from ..outdir import check_out_dir
 
-__all__ = ["RunOutcome", "parse_params", "run_scenario", "execute", "write_outputs", "goals_arrays"]
+__all__ = ["RunOutcome", "parse_params", "run_scenario", "execute", "write_outputs", "goals_arrays",
+           "resolve_avoidance", "BODY_OUTPUTS"]
 
 
 @dataclass
@@ -73,14 +74,49 @@ def goals_arrays(scenario: Any) -> tuple[np.ndarray, np.ndarray]:
     return pos, tol
 
 
-def _default_controller_factory(kind: str, gains: Any, scenario: Any) -> Callable[[PlantInfo], Any]:
+def _default_controller_factory(kind: str, gains: Any, scenario: Any,
+                                avoidance: str = "tip") -> Callable[[PlantInfo], Any]:
+    """The navigation controller of a run (``avoidance``: ``"tip"`` or ``"body"``)."""
     from ..controller.core import Controller, PlantInfo
     from ..controller.sensor import Sensor
 
     def make(p: PlantInfo) -> Any:
-        return Controller(gains, PlantInfo.from_values(p), scenario.goals, Sensor(scenario.obstacles, gains.r_l), kind=kind)
+        return Controller(gains, PlantInfo.from_values(p), scenario.goals, Sensor(scenario.obstacles, gains.r_l),
+                          kind=kind, avoidance=avoidance)  # type: ignore[arg-type]
 
     return make
+
+
+#: Plant outputs body avoidance reads besides the tip mode's.
+BODY_OUTPUTS: tuple[str, ...] = ("phi", "length", "J_body")
+
+
+def resolve_avoidance(fmu: Any, requested: str | None) -> tuple[str, str | None]:
+    """The avoidance mode a run uses on ``fmu``, and a one-line note when it is not the one asked for.
+
+    ``requested`` ``None`` (nothing asked): ``"body"`` when the plant has the body outputs
+    (:data:`BODY_OUTPUTS`), else ``"tip"`` with a note.  ``"body"`` asked on a plant without them
+    is a :class:`~softarm_fmu.errors.ParameterError` (exit status 2 on the command line).
+
+    Raises
+    ------
+    ParameterError
+        For an unknown mode, or ``"body"`` on a plant without its outputs.
+    """
+    from ..controller.core import AVOIDANCE_MODES
+
+    if requested is not None and requested not in AVOIDANCE_MODES:
+        raise ParameterError(f"avoidance {requested!r}: expected one of {list(AVOIDANCE_MODES)}")
+    missing = [n for n in BODY_OUTPUTS if not fmu.has(n)]
+    if requested == "tip":
+        return "tip", None
+    if not missing:
+        return "body", None
+    if requested == "body":
+        raise ParameterError(f"--avoidance body needs the plant outputs {list(BODY_OUTPUTS)}; FMU "
+                             f"{fmu.path.name!r} lacks {missing} (use --avoidance tip, or a plant with them)")
+    return "tip", (f"note: FMU {fmu.path.name!r} has no {'/'.join(missing)} output: tip avoidance "
+                   "(the paper's) instead of body avoidance")
 
 
 def _fmu_file(fmu: str | Path | FMUFile | None, fmi: int | str) -> FMUFile:
@@ -113,16 +149,23 @@ def execute(
     progress: bool = False,
     make_controller: Callable[[PlantInfo], Any] | None = None,
     stop_when_done: bool = True,
+    avoidance: str | None = "tip",
 ) -> RunOutcome:
     """Co-simulate one scenario and compute its metrics (no files).
 
     A run that ends early raises :class:`~softarm_fmu.errors.RunIncomplete` whose
     ``partial`` is the :class:`RunOutcome` of the recorded part.
 
+    ``avoidance``: ``"tip"`` (the paper's, default) or ``"body"`` (whole-body avoidance,
+    docs/body_avoidance.md; needs the plant's ``phi``, ``length`` and ``J_body``); ``None``: body where the plant
+    allows it, else tip (:func:`resolve_avoidance`; its note is in ``metrics["note"]``).
+    Ignored with ``make_controller``.
+
     Raises
     ------
     ParameterError
-        For an unknown gain or plant parameter or a bad value (before any run).
+        For an unknown gain or plant parameter or a bad value (before any run), or
+        ``avoidance="body"`` on a plant without the body outputs.
     FMUError
         If the FMU cannot be used.
     RunIncomplete
@@ -141,8 +184,15 @@ def execute(
         plant_params["tau"] = 0.0
     plant_params.update(plant)
     check_plant_parameters(f, plant_params)  # fail on a bad name/value before running anything
-    factory = make_controller or _default_controller_factory(controller, gains, sc)
+    note = None
+    if make_controller is None:
+        avoidance, note = resolve_avoidance(f, avoidance)
+        factory = _default_controller_factory(controller, gains, sc, avoidance)
+    else:
+        factory = make_controller
     extra = {
+        "avoidance": avoidance,
+        **({"note": note} if note else {}),
         "fmi_version": f.fmi_version,
         "fmu": str(f.path),
         "ideal": bool(ideal),
@@ -182,7 +232,7 @@ def _outcome(res: CosimResult, sc: Any, gains: Any, controller: str, extra: dict
     m = compute_metrics(
         rec, res.dt, goals, tol, scenario=sc.name, controller=controller, r=plant.r, l0=plant.l0,
         q_min=plant.q_min, q_max=plant.q_max, r_gl=float(gains.r_gl), r_l=float(gains.r_l),
-        distances=dist, goals_reached_at=res.goals_reached_at, steps=res.steps,
+        distances=dist, goals_reached_at=res.goals_reached_at, obstacles=list(sc.obstacles), steps=res.steps,
         wall_time_s=res.wall_time_s, extra=extra,
     )
     d_tip = d_body = None
@@ -202,6 +252,7 @@ def run_scenario(
     *,
     plots: bool = True,
     progress: bool = False,
+    avoidance: str | None = "tip",
 ) -> dict[str, Any]:
     """Co-simulate ``scenario`` (a built-in name, a TOML path or a Scenario) and return its metrics.
 
@@ -219,6 +270,8 @@ def run_scenario(
         Any FMU with the SoftArm interface instead of the built one.
     out : path, optional
         Folder for ``metrics.json``, ``trajectory.csv`` and pictures (nothing written if ``None``).
+    avoidance : {"tip", "body"} or None
+        See :func:`execute` (``softarm run`` passes ``None`` unless ``--avoidance`` is given).
 
     ``out`` is checked before the run (:func:`softarm_fmu.outdir.check_out_dir`) and replaced
     as a whole when the files are written (:func:`write_outputs`): the old complete result
@@ -236,7 +289,7 @@ def run_scenario(
     if out is not None:
         check_out_dir(out, allowed=RUN_FILES)
     try:
-        o = execute(scenario, controller, fmi, params, ideal, fmu, progress=progress)
+        o = execute(scenario, controller, fmi, params, ideal, fmu, progress=progress, avoidance=avoidance)
     except RunIncomplete as exc:
         if out is not None and exc.partial.result.rec.n > 0:  # nothing recorded: out stays as it was
             write_outputs(exc.partial, out, plots=False)

@@ -53,6 +53,11 @@ __all__ = [
 ]
 
 CONTROLLERS: tuple[str, ...] = ("mfi", "efp")
+#: Avoidance modes a bench compares (body first: the default).
+MODES: tuple[str, ...] = ("body", "tip")
+#: Obstacle classes counted per row (``n_<kind>``) and summarised.
+KINDS: tuple[str, ...] = ("wall", "plate", "sphere", "float_sphere", "float_plate", "low_sphere",
+                          "floor_box", "curtain", "fence")
 #: Controller label of the reachability reference runs (MFI, obstacles removed).
 REFERENCE = "mfi_free"
 #: Failure causes, in order of precedence.
@@ -189,16 +194,19 @@ def failure_cause(row: dict[str, Any]) -> str | None:
 def run_one(task: Sequence[Any]) -> dict[str, Any]:
     """Run one environment in this (worker) process; one CSV row.
 
-    ``task`` is ``(seed, controller[, duration[, distribution]])``; ``duration``
-    ``None`` is the environment's own, ``distribution`` defaults to ``"paper"``.
-    The controller :data:`REFERENCE` runs MFI with the obstacles removed.
+    ``task`` is ``(seed, controller[, duration[, distribution[, avoidance]]])``;
+    ``duration`` ``None`` is the environment's own, ``distribution`` defaults to
+    ``"paper"``, ``avoidance`` to ``"tip"`` (the paper's; ``"body"``: whole-body
+    avoidance, docs/body_avoidance.md).  The
+    controller :data:`REFERENCE` runs MFI with the obstacles removed (tip mode: nothing to avoid).
     """
     from ..sim.run import execute
     from ..world.scenario import Scenario
 
     seed, controller = int(task[0]), str(task[1])
     duration = task[2] if len(task) > 2 else None
-    dist = str(task[3]) if len(task) > 3 else "paper"
+    dist = str(task[3]) if len(task) > 3 and task[3] is not None else "paper"
+    avoidance = str(task[4]) if len(task) > 4 and task[4] is not None else "tip"
     env = generate(seed, dist, duration=duration)
     sc = env.scenario
     kind = controller
@@ -206,33 +214,46 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
         sc = Scenario(name=sc.name + "-free", duration=sc.duration, q_start=sc.q_start, goals=sc.goals,
                       obstacles=[], source=None, description=sc.description + ", obstacles removed")
         kind = "mfi"
+        avoidance = "tip"
     row: dict[str, Any] = {
-        "seed": seed, "distribution": env.distribution, "controller": controller,
+        "seed": seed, "distribution": env.distribution, "controller": controller, "avoidance": avoidance,
         "n_obstacles": len(env.scenario.obstacles), "kinds": "+".join(env.kinds),
-        **{f"n_{k}": env.kinds.count(k) for k in ("wall", "plate", "sphere")},
+        **{f"n_{k}": env.kinds.count(k) for k in KINDS},
         "goal_distance_m": float(np.linalg.norm(sc.goals[0].position[:2] - sc.q_start[:2])),
         "goal_height_m": float(sc.goals[0].position[2]),
     }
     outcome = None
     try:
-        outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"])
+        outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"], avoidance=avoidance)
         m = dict(outcome.metrics)
     except RunInterrupted:
         raise  # Ctrl-C stops the bench, it is not a failed run
     except SoftArmError as exc:
-        outcome = getattr(exc, "outcome", None)
+        outcome = getattr(exc, "partial", None)
+        if outcome is not None and not hasattr(outcome, "metrics"):
+            outcome = None
         m = dict(outcome.metrics) if outcome is not None else {}
         m["error"] = f"{type(exc).__name__}: {exc}"
         m["success"] = False
     m["controller"] = controller
+    m["avoidance"] = avoidance
     row.update(m)
     row["reached_all"] = bool(m.get("goals_reached", 0) == m.get("goals_total", -1))
-    if outcome is not None:
+    if outcome is not None and getattr(outcome, "result", None) is not None:
         row.update(collision_details(outcome, env.kinds if controller != REFERENCE else ()))
-        x = outcome.result.rec.x_tip
-        k = min(len(x) - 1, int(round(STALL_TIME_S / outcome.result.dt)))
+        if row.get("collision_part") == "tip":
+            row["tip_collision"] = True
+        elif row.get("collision_part") == "body":
+            row["body_collision"] = True
+        co = m.get("closest_obstacle")
+        row["closest_obstacle_kind"] = (env.kinds[co] if isinstance(co, int) and controller != REFERENCE
+                                        and co < len(env.kinds) else "")
+        res = outcome.result
+        x = res.rec.x_tip
+        k = min(len(x) - 1, int(round(STALL_TIME_S / res.dt)))
         row["final_speed_m_s"] = (float(np.sum(np.linalg.norm(np.diff(x[-1 - k:], axis=0), axis=1)))
-                                  / (k * outcome.result.dt)) if k > 0 else None
+                                  / (k * res.dt)) if k > 0 else None
+    row.setdefault("collision_part", "none")
     row["failure"] = failure_cause(row)
     if row["failure"] is not None:
         row["success"] = False
@@ -247,43 +268,97 @@ def _rate(k: int, n: int) -> dict[str, Any]:
     return {"runs": n, "successes": k, "success_rate": k / n if n else None, "wilson95": [lo, hi]}
 
 
+def _mode(r: dict[str, Any]) -> str:
+    return str(r.get("avoidance") or "tip")
+
+
+def _stats(rs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Success with its Wilson interval, failure causes, collisions by part, per obstacle class."""
+    n = len(rs)
+    k = sum(bool(r.get("success")) for r in rs)
+    causes = [r.get("failure", failure_cause(r)) for r in rs]
+    succ_t = [r["time_to_goals_s"][-1] for r in rs
+              if r.get("success") and r.get("time_to_goals_s") and r["time_to_goals_s"][-1] is not None]
+    jerks = [r["jerk_integral"] for r in rs if r.get("jerk_integral") is not None]
+    by_kind = {}
+    for kind in KINDS:
+        sub = [r for r in rs if int(r.get(f"n_{kind}") or 0) > 0]
+        if sub:
+            by_kind[kind] = _rate(sum(bool(r.get("success")) for r in sub), len(sub))
+    parts = [str(r.get("collision_part") or "none") for r in rs]
+    return {
+        **_rate(k, n),
+        "failures": {f: causes.count(f) for f in FAILURE_CAUSES},
+        "collision_part": {p: parts.count(p) for p in ("tip", "body")},
+        "body_collision_tip_end": sum(f == "body_collision" and r.get("body_collision_at") == "tip_end"
+                                      for f, r in zip(causes, rs)),
+        "body_collision_shaft": sum(f == "body_collision" and r.get("body_collision_at") == "shaft"
+                                    for f, r in zip(causes, rs)),
+        "reached_all_goals": sum(bool(r.get("reached_all")) for r in rs),
+        "collisions": sum(f in ("tip_collision", "body_collision") for f in causes),
+        "reached_but_collided": sum(bool(r.get("reached_all")) and f in ("tip_collision", "body_collision")
+                                    for f, r in zip(causes, rs)),
+        "success_with_collision": sum(bool(r.get("success")) and (bool(r.get("collision"))
+                                                                  or (r.get("collision_part") or "none") != "none")
+                                      for r in rs),
+        "stalled_flag": sum(bool(r.get("stalled")) for r in rs),
+        "actuator_saturation_runs": sum((r.get("actuator_saturation_s") or 0) > 0 for r in rs),
+        "median_time_to_goal_s": float(np.median(succ_t)) if succ_t else None,
+        "median_jerk_integral": float(np.median(jerks)) if jerks else None,
+        "by_kind": by_kind,
+    }
+
+
+def paired(rows: Sequence[dict[str, Any]], a: tuple[str, str], b: tuple[str, str]) -> dict[str, Any] | None:
+    """Paired comparison of two (avoidance, controller) arms on the seeds both ran.
+
+    Counts of seeds where both, only A, only B or neither succeeded, and the exact
+    two-sided sign-test p-value of the discordant pairs (:func:`~softarm_fmu.evaluation.metrics.sign_test`).
+    ``None`` when the two arms share no seed.
+    """
+    from ..evaluation.metrics import sign_test
+
+    sa = {int(r["seed"]): bool(r.get("success")) for r in rows if (_mode(r), r["controller"]) == a}
+    sb = {int(r["seed"]): bool(r.get("success")) for r in rows if (_mode(r), r["controller"]) == b}
+    common = sorted(set(sa) & set(sb))
+    if not common:
+        return None
+    both = sum(sa[s] and sb[s] for s in common)
+    a_only = sum(sa[s] and not sb[s] for s in common)
+    b_only = sum(sb[s] and not sa[s] for s in common)
+    return {"a": f"{a[1]} {a[0]}", "b": f"{b[1]} {b[0]}", "seeds": len(common), "both": both,
+            "a_only": a_only, "b_only": b_only, "neither": len(common) - both - a_only - b_only,
+            "sign_test_p": sign_test(a_only, b_only)}
+
+
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Per controller: success rate with Wilson 95 % interval, failure causes, success per obstacle class."""
+    """Per avoidance mode and controller: success with Wilson 95 % interval, failures, collisions by part.
+
+    ``summary["by_mode"][mode][controller]`` for every mode in the rows; the top-level
+    ``summary[controller]`` is that of the *primary* mode (``summary["mode"]``: the first of
+    :data:`MODES` present among the controllers' rows; rows without ``avoidance`` are tip
+    mode) and of the reference runs.  ``paired`` (MFI vs EFP in the primary mode, counts) as
+    before, and ``comparisons``: :func:`paired` of body vs tip mode per controller and of MFI
+    vs EFP per mode, each with its sign-test p-value.
+    """
     out: dict[str, Any] = {}
-    for c in sorted({r["controller"] for r in rows}):
-        rs = [r for r in rows if r["controller"] == c]
-        n = len(rs)
-        k = sum(bool(r.get("success")) for r in rs)
-        causes = [r.get("failure", failure_cause(r)) for r in rs]
-        succ_t = [r["time_to_goals_s"][-1] for r in rs
-                  if r.get("success") and r.get("time_to_goals_s") and r["time_to_goals_s"][-1] is not None]
-        jerks = [r["jerk_integral"] for r in rs if r.get("jerk_integral") is not None]
-        by_kind = {}
-        for kind in ("wall", "plate", "sphere"):
-            sub = [r for r in rs if int(r.get(f"n_{kind}") or 0) > 0]
-            if sub:
-                by_kind[kind] = _rate(sum(bool(r.get("success")) for r in sub), len(sub))
-        out[c] = {
-            **_rate(k, n),
-            "failures": {f: causes.count(f) for f in FAILURE_CAUSES},
-            "body_collision_tip_end": sum(f == "body_collision" and r.get("body_collision_at") == "tip_end"
-                                          for f, r in zip(causes, rs)),
-            "body_collision_shaft": sum(f == "body_collision" and r.get("body_collision_at") == "shaft"
-                                        for f, r in zip(causes, rs)),
-            "reached_all_goals": sum(bool(r.get("reached_all")) for r in rs),
-            "collisions": sum(f in ("tip_collision", "body_collision") for f in causes),
-            "reached_but_collided": sum(bool(r.get("reached_all")) and f in ("tip_collision", "body_collision")
-                                        for f, r in zip(causes, rs)),
-            "success_with_collision": sum(bool(r.get("success")) and bool(r.get("collision")) for r in rs),
-            "stalled_flag": sum(bool(r.get("stalled")) for r in rs),
-            "actuator_saturation_runs": sum((r.get("actuator_saturation_s") or 0) > 0 for r in rs),
-            "median_time_to_goal_s": float(np.median(succ_t)) if succ_t else None,
-            "median_jerk_integral": float(np.median(jerks)) if jerks else None,
-            "by_kind": by_kind,
-        }
+    main = [r for r in rows if r["controller"] != REFERENCE]
+    modes = [m for m in (*MODES, *sorted({_mode(r) for r in main} - set(MODES))) if any(_mode(r) == m for r in main)]
+    primary = modes[0] if modes else "tip"
+    out["mode"] = primary
+    by_mode: dict[str, dict[str, Any]] = {}
+    for mode in modes:
+        for c in sorted({r["controller"] for r in main if _mode(r) == mode}):
+            by_mode.setdefault(mode, {})[c] = _stats([r for r in main if _mode(r) == mode and r["controller"] == c])
+    for c, d in by_mode.get(primary, {}).items():
+        out[c] = d
+    ref = [r for r in rows if r["controller"] == REFERENCE]
+    if ref:
+        out[REFERENCE] = _stats(ref)
+    out["by_mode"] = by_mode
     by_seed: dict[int, dict[str, bool]] = {}
-    for r in rows:
-        if r["controller"] in CONTROLLERS:
+    for r in main:
+        if r["controller"] in CONTROLLERS and _mode(r) == primary:
             by_seed.setdefault(int(r["seed"]), {})[r["controller"]] = bool(r.get("success"))
     if by_seed and all(len(v) == 2 for v in by_seed.values()):
         out["paired"] = {
@@ -292,6 +367,18 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "efp_only": sum(v["efp"] and not v["mfi"] for v in by_seed.values()),
             "neither": sum(not v["mfi"] and not v["efp"] for v in by_seed.values()),
         }
+    comps = []
+    for c in CONTROLLERS:
+        if len(modes) > 1:
+            for m2 in modes[1:]:
+                pc = paired(main, (modes[0], c), (m2, c))
+                if pc is not None:
+                    comps.append(pc)
+    for mode in modes:
+        pc = paired(main, (mode, "mfi"), (mode, "efp"))
+        if pc is not None:
+            comps.append(pc)
+    out["comparisons"] = comps
     return out
 
 
@@ -324,31 +411,50 @@ def _label(c: str) -> str:
     return "MFI, obstacles removed" if c == REFERENCE else c.upper()
 
 
+def _format_stats(name: str, d: dict[str, Any]) -> list[str]:
+    lo, hi = d["wilson95"]
+    f = d["failures"]
+    cp = d.get("collision_part", {})
+    lines = [
+        f"{name}: success {d['successes']}/{d['runs']} = {100 * (d['success_rate'] or 0):.1f} % "
+        f"(Wilson 95 %: {100 * lo:.1f}-{100 * hi:.1f} %); failures: tip collision {f['tip_collision']}, "
+        f"body collision {f['body_collision']} (tip end {d['body_collision_tip_end']}, "
+        f"shaft {d['body_collision_shaft']}), stall {f['stall']}, stopped short {f['stopped_short']}, "
+        f"timeout {f['timeout']}, "
+        f"error {f['error']}; contact by part (whole tube): tip {cp.get('tip', 0)}, body {cp.get('body', 0)}; "
+        f"reached the goal but collided: {d['reached_but_collided']}; median time to goal "
+        f"{'-' if d['median_time_to_goal_s'] is None else format(d['median_time_to_goal_s'], '.2f')} s"]
+    if d.get("by_kind"):
+        lines.append("    success with a " + ", ".join(
+            f"{k}: {v['successes']}/{v['runs']}" for k, v in d["by_kind"].items()))
+    return lines
+
+
 def format_summary(s: dict[str, Any]) -> str:
     """Human-readable lines of :func:`summarise`."""
     lines = []
-    for c in (*CONTROLLERS, REFERENCE):
-        if c not in s:
-            continue
-        d = s[c]
-        lo, hi = d["wilson95"]
-        f = d["failures"]
-        lines.append(
-            f"{_label(c)}: success {d['successes']}/{d['runs']} = {100 * (d['success_rate'] or 0):.1f} % "
-            f"(Wilson 95 %: {100 * lo:.1f}-{100 * hi:.1f} %); failures: tip collision {f['tip_collision']}, "
-            f"body collision {f['body_collision']} (tip end {d['body_collision_tip_end']}, "
-            f"shaft {d['body_collision_shaft']}), stall {f['stall']}, stopped short {f['stopped_short']}, "
-            f"timeout {f['timeout']}, "
-            f"error {f['error']}; reached the goal but collided: {d['reached_but_collided']}; median time to goal "
-            f"{'-' if d['median_time_to_goal_s'] is None else format(d['median_time_to_goal_s'], '.2f')} s"
-        )
-        if d.get("by_kind"):
-            lines.append("    success with a " + ", ".join(
-                f"{k}: {v['successes']}/{v['runs']}" for k, v in d["by_kind"].items()))
+    by_mode = s.get("by_mode") or {}
+    several = len(by_mode) > 1
+    if by_mode:
+        for mode, per in by_mode.items():
+            for c in CONTROLLERS:
+                if c in per:
+                    lines += _format_stats(f"{_label(c)}" + (f" ({mode} avoidance)" if several or mode != "tip"
+                                                               else ""), per[c])
+    else:  # a summary without modes (older): the controllers at the top level
+        for c in CONTROLLERS:
+            if c in s:
+                lines += _format_stats(_label(c), s[c])
+    if REFERENCE in s:
+        lines += _format_stats(_label(REFERENCE), s[REFERENCE])
     if "paired" in s:
         p = s["paired"]
         lines.append(f"paired by environment: both {p['both']}, MFI only {p['mfi_only']}, "
                      f"EFP only {p['efp_only']}, neither {p['neither']}")
+    for pc in s.get("comparisons") or []:
+        lines.append(f"paired {pc['a']} vs {pc['b']} on {pc['seeds']} seeds: both {pc['both']}, "
+                     f"only {pc['a']} {pc['a_only']}, only {pc['b']} {pc['b_only']}, neither {pc['neither']}; "
+                     f"exact sign test p = {pc['sign_test_p']:.3g}")
     return "\n".join(lines)
 
 
@@ -363,9 +469,12 @@ def effective_workers(workers: int, runs: int) -> int:
 def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (), workers: int = 1,
               progress: bool = True, controllers: Sequence[str] = CONTROLLERS,
               duration: float | None = None, distribution: str = "paper",
-              reference: bool = False, dask: Any = None) -> list[dict[str, Any]]:
-    """Run every (seed, controller) pair; rows sorted by seed then controller.
+              reference: bool = False, dask: Any = None,
+              modes: Sequence[str] = ("tip",)) -> list[dict[str, Any]]:
+    """Run every (seed, avoidance mode, controller); rows sorted by seed, then mode, then controller.
 
+    ``modes``: the avoidance modes (``"tip"``, the paper's, by default; ``"body"``; both
+    give paired rows on the same seeds).
     ``reference=True`` adds a :data:`REFERENCE` run per seed (MFI, obstacles
     removed: is the goal reachable at all?).  ``workers > 1`` runs them in a
     pool of spawned processes (:func:`effective_workers`: no more than runs or
@@ -376,7 +485,7 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     Raises
     ------
     ParameterError
-        For an unknown distribution or controller, or ``workers < 1``.
+        For an unknown distribution, controller or mode, or ``workers < 1``.
     """
     resolve_spec(distribution)
     if not isinstance(workers, numbers.Integral) or workers < 1:
@@ -384,12 +493,28 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     bad = [c for c in controllers if c not in (*CONTROLLERS, REFERENCE)]
     if bad:
         raise ParameterError(f"controllers {bad}: expected some of {[*CONTROLLERS, REFERENCE]}")
-    ctrls = list(controllers) + ([REFERENCE] if reference and REFERENCE not in controllers else [])
-    tasks = [(int(s), c, duration, distribution) for s in seeds for c in ctrls]
+    bad = [m for m in modes if m not in MODES]
+    if bad or not modes:
+        raise ParameterError(f"avoidance modes {list(modes)}: expected some of {list(MODES)}")
+    modes = list(dict.fromkeys(modes))
+    main = [c for c in controllers if c != REFERENCE]
+    with_ref = reference or REFERENCE in controllers
+    ctrls = main + ([REFERENCE] if with_ref else [])
+    tasks = []
+    for s in seeds:
+        tasks += [(int(s), c, duration, distribution, m) for m in modes for c in main]
+        if with_ref:
+            tasks.append((int(s), REFERENCE, duration, distribution, "tip"))
+    order = {(m, c): i for i, (m, c) in enumerate([(m, c) for m in modes for c in main] + [("tip", REFERENCE)])}
+
+    def key(r: dict[str, Any]) -> tuple[Any, ...]:
+        return (r["seed"] if isinstance(r["seed"], int) else -1,
+                order.get((str(r.get("avoidance") or "tip"), r["controller"]), 99))
+
     if dask is not None:  # the same run_one through dask.distributed (studies/executors.py)
         from .executors import run_bench_tasks
 
-        return run_bench_tasks(tasks, ctrls, fmu, params, dask, progress, f"bench ({distribution})")
+        return sorted(run_bench_tasks(tasks, ctrls, fmu, params, dask, progress, f"bench ({distribution})"), key=key)
     rows: list[dict[str, Any]] = []
     bar = None
     if progress:
@@ -423,8 +548,7 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     finally:
         if bar is not None:
             bar.close()
-    order = {c: i for i, c in enumerate(ctrls)}
-    rows.sort(key=lambda r: (r["seed"], order.get(r["controller"], 99)))
+    rows.sort(key=key)
     return rows
 
 
@@ -433,8 +557,10 @@ BENCH_FILES = frozenset({"environments.json", "runs.csv", "summary.json"})
 
 
 def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (), workers: int = 1,
-                 fmi: int = 2, distribution: str = "paper", progress: bool = True, dask: Any = None) -> dict[str, Any]:
-    """Run seeds ``0..n-1`` (both controllers and the reference) and write the three files into ``out``.
+                 fmi: int = 2, distribution: str = "paper", progress: bool = True, dask: Any = None,
+                 modes: Sequence[str] = ("tip",), controllers: Sequence[str] = CONTROLLERS) -> dict[str, Any]:
+    """Run seeds ``0..n-1`` (the controllers in each avoidance mode, and the reference) and write
+    the three files into ``out``.
 
     ``out`` is checked first and replaced as a whole once all three files are written
     (:func:`softarm_fmu.outdir.staged_dir`): an interrupted or failed bench leaves it as it was.
@@ -454,11 +580,11 @@ def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (),
         (stage / "environments.json").write_text(json.dumps(json_safe(envs), indent=1, allow_nan=False) + "\n")
         t0 = time.perf_counter()
         rows = run_bench(seeds, fmu, params, workers, progress=progress, distribution=distribution,
-                         reference=True, dask=dask)
+                         reference=True, dask=dask, modes=modes, controllers=controllers)
         wall = time.perf_counter() - t0
         write_csv(rows, stage / "runs.csv")
         summary = summarise(rows)
-        summary.update(seeds=n, distribution=distribution, workers=workers,
+        summary.update(seeds=n, distribution=distribution, workers=workers, modes=list(modes),
                        workers_used=1 if workers <= 1 else effective_workers(workers, len(rows)),
                        fmi=int(fmi), params=list(params), wall_time_s=wall,
                        steps_total=int(sum(int(r.get("steps") or 0) for r in rows)))
@@ -473,7 +599,7 @@ def cli_bench(args: argparse.Namespace) -> int:
     from ..controller.gains import gains_from_overrides
     from ..outdir import check_out_dir
     from ..sim.params import check_plant_parameters
-    from ..sim.run import parse_params
+    from ..sim.run import parse_params, resolve_avoidance
 
     n = int(args.seeds)
     if n < 1:
@@ -481,30 +607,40 @@ def cli_bench(args: argparse.Namespace) -> int:
     workers = int(args.workers)
     if workers < 1:
         raise ParameterError(f"--workers {workers}: expected at least 1")
-    distribution = str(getattr(args, "env", None) or "paper")
+    distribution = str(getattr(args, "env", None) or "mixed")
     resolve_spec(distribution)
     params = list(getattr(args, "param", []) or [])
     g, plant = parse_params(params)
     gains_from_overrides(g)  # fail early on a bad gain
     fmu = build_fmu(int(args.fmi))
-    check_plant_parameters(load_fmu(fmu), plant)  # and on a bad plant parameter (name, value, range)
+    f = load_fmu(fmu)
+    check_plant_parameters(f, plant)  # and on a bad plant parameter (name, value, range)
+    requested = getattr(args, "avoidance", None)
+    mode, note = resolve_avoidance(f, "body" if requested == "both" else requested)
+    if note:
+        print(f"softarm bench: {note}", file=sys.stderr)
+    modes = ["body", "tip"] if requested == "both" else [mode]
+    which = str(getattr(args, "controller", None) or "both")
+    controllers = list(CONTROLLERS) if which == "both" else [which]
     out = Path(args.out) if getattr(args, "out", None) else Path("out") / "bench"
     check_out_dir(out, allowed=BENCH_FILES)
-    requested, workers = workers, (1 if workers <= 1 else effective_workers(workers, 3 * n))
-    if workers != requested:
-        print(f"workers: {requested} requested, using {workers} (no more than the {3 * n} runs "
+    runs = n * (len(modes) * len(controllers) + 1)
+    requested_w, workers = workers, (1 if workers <= 1 else effective_workers(workers, runs))
+    if workers != requested_w:
+        print(f"workers: {requested_w} requested, using {workers} (no more than the {runs} runs "
               f"or the {effective_workers(10**9, 10**9)} CPUs)")
     from .executors import dask_options
 
     try:
         summary = bench_to_dir(n, out, fmu, params, workers, int(args.fmi), distribution,
                                progress=sys.stderr.isatty(),  # a bar only for a person watching
-                               dask=dask_options(args))  # --dask / --scheduler, else None
+                               dask=dask_options(args),  # --dask / --scheduler, else None
+                               modes=modes, controllers=controllers)
     except (KeyboardInterrupt, RunInterrupted):
         raise RunInterrupted(f"the workers were stopped; {out} is as it was", None) from None
-    print(f"environments: {distribution} distribution, seeds 0-{n - 1}")
+    print(f"environments: {distribution} distribution, seeds 0-{n - 1}; avoidance: {', '.join(modes)}")
     print(format_summary(summary))
-    print(f"{3 * n} runs, {summary['steps_total']} steps in {summary['wall_time_s']:.1f} s "
+    print(f"{runs} runs, {summary['steps_total']} steps in {summary['wall_time_s']:.1f} s "
           f"with {workers} worker(s)")
     print(f"per-run metrics: {out / 'runs.csv'}; summary: {out / 'summary.json'}; "
           f"environments: {out / 'environments.json'}")
