@@ -64,6 +64,14 @@ Acting (:func:`null_space_correction`)
     commands the same tip velocity as the paper's mode and never moves a
     set-point out of (or further out of) the target band where the tip-mode
     step would not.
+
+Safety layer (:func:`approach_limit`, :func:`safety_correction`)
+    Near contact the priority is inverted: a body point whose approach speed
+    ``n . J_i qdot`` exceeds ``K_SAFE (d - D_STOP)`` (``d`` the tube's clearance,
+    less the set-points' lead) is corrected first, the tip task restored in the
+    null space of those constraints; actuators at their range are taken out and
+    the correction re-distributed.  This may change the tip velocity (only as much
+    as the constraints force); docs/body_avoidance.md says where and why.
 """
 from __future__ import annotations
 
@@ -266,6 +274,14 @@ class BodySensor:
             lim = reach + half
             if dx * dx + dy * dy + dz * dz >= lim * lim:
                 continue
+            if not isinstance(ob, Sphere):
+                # exact cull: every arc point is within l/2 of the midpoint, so none is
+                # closer to the obstacle than (its distance from the midpoint) - l/2
+                qx, qy, qz, _inside = ob.closest_point_xyz(mx, my, mz)
+                ex, ey, ez = qx - mx, qy - my, qz - mz
+                far = self.r_l + half
+                if not _inside and ex * ex + ey * ey + ez * ez >= far * far:
+                    continue
             s, _ = closest_on_arc(ob, bx, by, kappa, phi, l)
             p = arc_point(bx, by, kappa, phi, s)
             d, rx, ry, rz = _signed(ob, p)
