@@ -126,7 +126,9 @@ def _checkout_fig5(fmu: Path, out: Path) -> dict:
     from softarm_fmu.sim.run import run_scenario
     from softarm_fmu.world.scenario import load_scenario
 
-    return run_scenario(load_scenario("fig5"), "mfi", 2, [], False, fmu, out, plots=False, progress=False)
+    # avoidance=None: the mode `softarm run` picks (body where the plant has J_body, tip otherwise)
+    return run_scenario(load_scenario("fig5"), "mfi", 2, [], False, fmu, out, plots=False, progress=False,
+                        avoidance=None)
 
 
 def test_softarm_build_and_run_fig5_from_the_wheel(installed, fmu_paths, tmp_path):
