@@ -59,6 +59,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--model", choices=("all", "SoftArm", "SoftArmNav", "SoftArmSupply"), default="all",
                    help="the plant SoftArm, the controller FMU SoftArmNav, the pneumatic supply SoftArmSupply, "
                         "or all three (default)")
+    p.add_argument("--platforms", default=None, metavar="LIST",
+                   help="binaries to include, comma list of linux64, win64, darwin64 or all (default: linux64; "
+                        "win64/darwin64 are cross-compiled with the ziglang package, extra [cross])")
     p.set_defaults(func=_lazy("softarm_fmu.fmu.build:cli_build"))
 
     p = sub.add_parser("validate", help="check FMUs with fmpy validate, fmutool -check and libcosimpy")

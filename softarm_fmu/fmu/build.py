@@ -19,6 +19,17 @@ compiler) and the rendered model description of each FMI version give that
 version's ``guid`` / ``instantiationToken`` (:func:`~.model_description.fmu_token`),
 so the FMI 2.0 and 3.0 tokens differ.
 
+Cross platforms (opt-in, ``softarm build --platforms linux64,win64,darwin64``): besides
+the binary of this machine (always built, ``linux64`` here) the same sources are compiled
+with ``python -m ziglang cc`` (the ``ziglang`` package, extra ``[cross]``) for
+:data:`CROSS_PLATFORMS`: ``win64`` gives ``binaries/win64/<id>.dll`` (FMI 2.0) /
+``binaries/x86_64-windows/<id>.dll`` (FMI 3.0), a PE32+ DLL against the Universal CRT;
+``darwin64`` gives ``binaries/darwin64/<id>.dylib`` (FMI 2.0, x86_64) /
+``binaries/x86_64-darwin/<id>.dylib`` and ``binaries/aarch64-darwin/<id>.dylib`` (FMI 3.0,
+one thin Mach-O per platform tuple, macOS 11 or newer, arm64 ad-hoc signed by the linker).
+Each cross binary's export table is read (:mod:`.binformat`) and must hold exactly the FMI
+functions.  The platform set (and zig's version) is part of the build digest.
+
 The sources come from :func:`softarm_fmu.resources.fmu_src_dir`: ``fmu_src/SoftArm``
 of the checkout, or the package data of an installed wheel (read only: ``vr.h``
 is then generated into the FMU without touching the installed file).  The
@@ -28,6 +39,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
+import importlib.util
 import ctypes
 import hashlib
 import json
@@ -41,7 +54,7 @@ import zipfile
 from pathlib import Path
 from typing import Iterator, Sequence
 
-from . import codegen, model_description as md
+from . import binformat, codegen, model_description as md
 from .. import variables
 from ..errors import BuildError
 from ..outdir import check_out_dir
@@ -56,6 +69,21 @@ LIBS: tuple[str, ...] = ("-lm",)
 
 #: Glue file of each FMI version; the other version's glue is excluded from a build.
 GLUE = {2: "fmi2Functions.c", 3: "fmi3Functions.c"}
+
+#: The platform of this machine's compiler (always built) and the default platform set.
+NATIVE_PLATFORM = "linux64"
+DEFAULT_PLATFORMS: tuple[str, ...] = (NATIVE_PLATFORM,)
+#: Cross platforms: name -> ``(zig target, library suffix, {FMI version: binaries/ folder})``
+#: per binary.  FMI 2.0 has no folder for arm64 macOS (its ``darwin64`` is x86_64).
+CROSS_PLATFORMS: dict[str, tuple[tuple[str, str, dict[int, str]], ...]] = {
+    "win64": (("x86_64-windows-gnu", ".dll", {2: "win64", 3: "x86_64-windows"}),),
+    "darwin64": (("x86_64-macos.11.0", ".dylib", {2: "darwin64", 3: "x86_64-darwin"}),
+                 ("aarch64-macos.11.0", ".dylib", {3: "aarch64-darwin"})),
+}
+#: Every platform name ``--platforms`` accepts, in the order they are built.
+PLATFORM_NAMES: tuple[str, ...] = (NATIVE_PLATFORM, *CROSS_PLATFORMS)
+#: Flags of the cross builds besides :data:`CFLAGS` (``-s``: no debug info, no ``.pdb``).
+CROSS_CFLAGS: tuple[str, ...] = ("-s",)
 
 #: Functions declared ``FMIx_Export fmixNameTYPE fmixName;`` in the FMI headers.
 _EXPORT_RE = r"FMI{v}_Export\s+fmi{v}\w+TYPE\s+(fmi{v}\w+)\s*;"
@@ -148,6 +176,63 @@ def compiler() -> list[str]:
                      "install gcc or clang, or set CC")
 
 
+def parse_platforms(platforms: str | Sequence[str] | None) -> tuple[str, ...]:
+    """The platform set of a build from ``"linux64,win64"`` or a sequence (``None``: default).
+
+    ``all`` means every platform; the native ``linux64`` is always included; the result is
+    in :data:`PLATFORM_NAMES` order without repeats.
+
+    Raises
+    ------
+    BuildError
+        For an unknown name.
+    """
+    if platforms is None:
+        return DEFAULT_PLATFORMS
+    items = platforms.split(",") if isinstance(platforms, str) else list(platforms)
+    names = {p.strip() for p in items if p.strip()}
+    if "all" in names:
+        names = set(PLATFORM_NAMES)
+    unknown = sorted(names - set(PLATFORM_NAMES))
+    if unknown:
+        raise BuildError(f"unknown platform(s) {unknown}; expected a comma list of {list(PLATFORM_NAMES)} or all")
+    names.add(NATIVE_PLATFORM)
+    return tuple(p for p in PLATFORM_NAMES if p in names)
+
+
+def zig_command() -> list[str]:
+    """``[python, -m, ziglang]`` -- the cross compiler of the ``ziglang`` package.
+
+    Raises
+    ------
+    BuildError
+        If ``ziglang`` is not installed (one line naming the package).
+    """
+    if importlib.util.find_spec("ziglang") is None:
+        raise BuildError("cross-compiling for win64/darwin64 needs the Python package 'ziglang' "
+                         "(pip install ziglang, or pip install 'softarm-fmu[cross]')")
+    return [sys.executable, "-m", "ziglang"]
+
+
+@functools.lru_cache(maxsize=None)
+def _zig_version(cmd: tuple[str, ...]) -> str:
+    try:
+        proc = subprocess.run(list(cmd) + ["version"], capture_output=True, text=True, errors="replace",
+                              timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise BuildError(f"cannot run {shlex.join(cmd)} version: {exc}") from None
+    if proc.returncode != 0:
+        raise BuildError(f"{shlex.join(cmd)} version failed: {proc.stderr.strip()}")
+    return proc.stdout.strip()
+
+
+def cross_targets(fmi_version: int | str, platforms: Sequence[str]) -> list[tuple[str, str, str]]:
+    """``(zig target, suffix, binaries/ folder)`` of every cross binary of this platform set."""
+    v = fmi_major(fmi_version)
+    return [(target, suffix, folders[v]) for p in platforms for target, suffix, folders in CROSS_PLATFORMS.get(p, ())
+            if v in folders]
+
+
 # --------------------------------------------------------------------------- sources
 def source_files(fmi_version: int | str, src: Path | None = None) -> tuple[list[Path], list[Path]]:
     """C files and headers of a build, sorted by name.
@@ -207,8 +292,12 @@ def content_digest(src: Path | None = None) -> str:
     return h.hexdigest()
 
 
-def build_digest(fmi_version: int | str, content: str, cc: Sequence[str]) -> str:
-    """Digest of one build: content digest, FMI version, compiler command and its version."""
+def build_digest(fmi_version: int | str, content: str, cc: Sequence[str],
+                 platforms: Sequence[str] = DEFAULT_PLATFORMS) -> str:
+    """Digest of one build: content digest, FMI version, compiler command and its version, platforms.
+
+    With a cross platform, the zig version too (:func:`zig_command`: a ``BuildError`` without ziglang).
+    """
     try:
         ver = subprocess.run(list(cc) + ["--version"], capture_output=True, text=True,
                              errors="replace", check=False).stdout
@@ -218,6 +307,12 @@ def build_digest(fmi_version: int | str, content: str, cc: Sequence[str]) -> str
     for part in (content, str(fmi_major(fmi_version)), shlex.join(cc), ver, " ".join(CFLAGS + LIBS),
                  str(fmi_headers_dir()), platform_dir(fmi_version)):
         h.update(part.encode() + b"\0")
+    platforms = tuple(platforms)
+    if platforms != DEFAULT_PLATFORMS:
+        h.update(b"platforms\0" + ",".join(platforms).encode() + b"\0")
+        if cross_targets(fmi_version, platforms):
+            h.update(b"zig\0" + _zig_version(tuple(zig_command())).encode() + b"\0"
+                     + " ".join(CROSS_CFLAGS).encode() + b"\0")
     return h.hexdigest()
 
 
@@ -244,6 +339,73 @@ def _compile(stage: Path, fmi_version: int, c_names: Sequence[str], cc: Sequence
             f"$ {shlex.join(cmd)}\n{proc.stdout}{proc.stderr}".rstrip()
         )
     return out
+
+
+def _compile_cross(stage: Path, fmi_version: int, c_names: Sequence[str], platforms: Sequence[str],
+                   identifier: str = md.MODEL_IDENTIFIER) -> list[Path]:
+    """Cross-compile ``stage/sources`` for every cross binary of ``platforms`` (in parallel).
+
+    Each compiler runs in a scratch folder outside the FMU (zig writes an import library
+    beside a DLL); only the library itself is copied to ``binaries/<folder>/``.  Its
+    exports must be exactly :func:`required_functions` (Mach-O: plus the linker's own
+    :data:`~.binformat.MACHO_LINKER_SYMBOLS`).
+    """
+    targets = cross_targets(fmi_version, platforms)
+    if not targets:
+        return []
+    zig = zig_command()
+    required = set(required_functions(fmi_version))
+    sources = (stage / "sources").resolve()
+    out: list[Path] = []
+    with tempfile.TemporaryDirectory(prefix="softarm-cross-") as scratch:
+        jobs = []
+        for target, suffix, folder in targets:
+            work = Path(scratch) / folder
+            work.mkdir()
+            lib = work / (identifier + suffix)
+            cmd = (zig + ["cc", "-target", target] + list(CFLAGS) + list(CROSS_CFLAGS)
+                   + [f"-I{sources}", f"-I{fmi_headers_dir()}"] + [str(sources / n) for n in c_names]
+                   + ["-o", str(lib)] + list(LIBS))
+            try:
+                proc = subprocess.Popen(cmd, cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                        text=True, errors="replace")
+            except OSError as exc:
+                raise BuildError(f"cannot run the cross compiler {zig[0]!r}: {exc}") from None
+            jobs.append((target, folder, lib, cmd, proc))
+        failures = []
+        for target, folder, lib, cmd, proc in jobs:
+            text, _ = proc.communicate()
+            if proc.returncode != 0 or not lib.is_file():
+                failures.append(f"compiling the FMI {fmi_version}.0 {identifier} FMU for {target} failed "
+                                f"(exit {proc.returncode}):\n$ {shlex.join(cmd)}\n{text}".rstrip())
+        if failures:
+            raise BuildError("\n".join(failures))
+        for target, folder, lib, cmd, proc in jobs:
+            info, names = binformat.read_binary(lib)
+            if info.format == "Mach-O 64":
+                names -= binformat.MACHO_LINKER_SYMBOLS
+            if names != required:
+                raise BuildError(f"the FMI {fmi_version}.0 {identifier} binary for {target} exports "
+                                 f"{sorted(names - required)} beyond and lacks {sorted(required - names)} of the "
+                                 "FMI functions; it must export exactly them")
+            dest = stage / "binaries" / folder / lib.name
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(lib, dest)
+            out.append(dest)
+    return out
+
+
+def compile_binaries(stage: Path, fmi_version: int, c_names: Sequence[str], cc: Sequence[str],
+                     platforms: Sequence[str] = DEFAULT_PLATFORMS,
+                     identifier: str = md.MODEL_IDENTIFIER) -> list[Path]:
+    """The native binary (exports checked by loading it) and the cross binaries of ``platforms``."""
+    lib = (_compile(stage, fmi_version, c_names, cc) if identifier == md.MODEL_IDENTIFIER
+           else _compile(stage, fmi_version, c_names, cc, identifier=identifier))
+    missing = exported_missing(lib, required_functions(fmi_version))
+    if missing:
+        raise BuildError(f"the FMI {fmi_version}.0 {identifier} binary does not export {missing}; every FMI "
+                         "function must be exported (declare it through the FMI headers' FMI2_Export / FMI3_Export)")
+    return [lib] + _compile_cross(stage, fmi_version, c_names, platforms, identifier)
 
 
 def exported_missing(library: Path, names: Sequence[str]) -> list[str]:
@@ -284,7 +446,8 @@ def _is_package_data(src: Path) -> bool:
     return True
 
 
-def _stage(stage: Path, v: int, token: str, src: Path, cc: Sequence[str]) -> None:
+def _stage(stage: Path, v: int, token: str, src: Path, cc: Sequence[str],
+           platforms: Sequence[str] = DEFAULT_PLATFORMS) -> None:
     c_files, headers = source_files(v, src)
     sources = stage / "sources"
     sources.mkdir(parents=True)
@@ -300,11 +463,7 @@ def _stage(stage: Path, v: int, token: str, src: Path, cc: Sequence[str]) -> Non
         xml = md.fmi3_model_description(token)
         (sources / "buildDescription.xml").write_text(md.build_description(c_names))
     (stage / "modelDescription.xml").write_text(xml)
-    lib = _compile(stage, v, c_names, cc)
-    missing = exported_missing(lib, required_functions(v))
-    if missing:
-        raise BuildError(f"the FMI {v}.0 binary does not export {missing}; every FMI function must be "
-                         "exported (declare it through the FMI headers' FMI2_Export / FMI3_Export)")
+    compile_binaries(stage, v, c_names, cc, platforms)
 
 
 def _zip(stage: Path, target: Path) -> None:
@@ -348,15 +507,40 @@ def read_stamp(fmu: Path) -> dict | None:
         return None
 
 
-def is_up_to_date(fmi_version: int | str, out_dir: str | Path | None = None) -> bool:
-    """``True`` if the FMU in ``out_dir`` exists and matches the current sources."""
+def is_up_to_date(fmi_version: int | str, out_dir: str | Path | None = None,
+                  platforms: str | Sequence[str] | None = None) -> bool:
+    """``True`` if the FMU in ``out_dir`` exists and matches the current sources.
+
+    ``platforms``: the platform set it must have been built for; ``None``: any set the
+    stamp records (so a cross build is not called stale by a caller that needs only the
+    native binary), see :func:`reusable`.
+    """
     v = fmi_major(fmi_version)
     out = Path(out_dir) if out_dir is not None else default_build_dir()
     fmu = out / fmu_filename(v)
-    stamp = read_stamp(fmu)
     content = content_digest()
-    digest = build_digest(v, content, compiler())
-    return _stamp_matches(fmu, stamp, digest, fmu_token(v, content))
+    return reusable(fmu, read_stamp(fmu), v, content, compiler(), fmu_token(v, content), platforms)[0]
+
+
+def reusable(fmu: Path, stamp: dict | None, fmi_version: int, content: str, cc: Sequence[str], token: str,
+             platforms: str | Sequence[str] | None) -> tuple[bool, tuple[str, ...], str]:
+    """``(up to date, platform set to build, its digest)`` of ``fmu`` against its stamp.
+
+    With ``platforms=None`` an FMU whose stamp records another platform set (a cross
+    build) and is otherwise up to date is reused; if it is stale, the default set is built.
+    """
+    if platforms is None:
+        recorded = tuple(stamp.get("platforms") or ()) if isinstance(stamp, dict) else ()
+        if recorded and recorded != DEFAULT_PLATFORMS and set(recorded) <= set(PLATFORM_NAMES):
+            try:
+                digest = build_digest(fmi_version, content, cc, recorded)
+            except BuildError:  # ziglang gone: rebuild natively
+                digest = ""
+            if digest and _stamp_matches(fmu, stamp, digest, token):
+                return True, recorded, digest
+    wanted = parse_platforms(platforms)
+    digest = build_digest(fmi_version, content, cc, wanted)
+    return _stamp_matches(fmu, stamp, digest, token), wanted, digest
 
 
 def _stamp_matches(fmu: Path, stamp: dict | None, digest: str, token: str) -> bool:
@@ -389,7 +573,8 @@ def _fmu_intact(fmu: Path, stamp: dict) -> bool:
         return False
 
 
-def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, force: bool = False) -> Path:
+def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, force: bool = False,
+              platforms: str | Sequence[str] | None = None) -> Path:
     """Build the SoftArm FMU, or reuse it if it is up to date.
 
     Parameters
@@ -402,6 +587,10 @@ def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, 
         ``$XDG_CACHE_HOME/softarm-fmu/fmu`` (``~/.cache/softarm-fmu/fmu``).
     force : bool
         Rebuild even if the stamp says the FMU is up to date.
+    platforms : str or sequence of str, optional
+        Binaries to include: ``"linux64,win64,darwin64"`` (or ``"all"``, or a sequence; the
+        native ``linux64`` is always built; cross platforms need ``ziglang``).  ``None``:
+        reuse an up-to-date FMU of any platform set, else build ``linux64`` only.
 
     Returns
     -------
@@ -412,9 +601,12 @@ def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, 
     ------
     BuildError
         If no compiler is found, the sources are incomplete, compilation fails
-        (the message holds the compiler's output) or the binary lacks FMI functions.
+        (the message holds the compiler's output), the binary lacks FMI functions, or a
+        cross platform is asked for without ``ziglang``.
     """
     v = fmi_major(fmi_version)
+    if platforms is not None:
+        platforms = parse_platforms(platforms)
     out = (Path(out_dir) if out_dir is not None else default_build_dir()).resolve()
     check_out_dir(out, option="output folder")  # a file, under a file, not writable: OutputError
     out.mkdir(parents=True, exist_ok=True)
@@ -425,18 +617,20 @@ def build_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, 
             ensure_vr_header(src)
         cc = compiler()
         content = content_digest(src)
-        digest = build_digest(v, content, cc)
         stamp = read_stamp(fmu)
         token = fmu_token(v, content, src)
-        if not force and _stamp_matches(fmu, stamp, digest, token):
+        fresh, wanted, digest = reusable(fmu, stamp, v, content, cc, token, platforms)
+        if not force and fresh:
             return fmu
         with tempfile.TemporaryDirectory(prefix="softarm-fmu-", dir=out) as tmp:
             stage = Path(tmp) / "fmu"
-            _stage(stage, v, token, src, cc)
+            _stage(stage, v, token, src, cc, wanted)
+            binaries = sorted(p.relative_to(stage).as_posix() for p in (stage / "binaries").rglob("*") if p.is_file())
             _zip(stage, fmu)
         c_files, headers = source_files(v, src)
         info = {"digest": digest, "content_digest": content, "token": token, "fmi_version": v,
-                "platform": platform_dir(v), "compiler": shlex.join(cc),
+                "platform": platform_dir(v), "platforms": list(wanted), "binaries": binaries,
+                "compiler": shlex.join(cc),
                 "sources": [p.name for p in c_files + headers],
                 "fmu_size": fmu.stat().st_size, "fmu_sha256": fmu_file_digest(fmu)}
         stamp_path(fmu).write_text(json.dumps(info, indent=1) + "\n")
@@ -450,7 +644,8 @@ def cli_build(args: argparse.Namespace) -> int:
     ``model``), ``"SoftArmNav"`` (the controller FMU, :mod:`.nav_build`),
     ``"SoftArmSupply"`` (the pneumatic supply, :mod:`.supply_build`) or ``"all"`` (the
     command line's default: the plant in every requested FMI version, then the controller,
-    then the supply).
+    then the supply).  ``args.platforms``: ``"linux64,win64,darwin64"``; ``None`` (no ``--platforms``): an
+    up-to-date FMU is kept whatever its platform set, a stale one is rebuilt for linux64 only.
     """
     from .nav_build import build_nav_fmu
     from .supply_build import build_supply_fmu
@@ -462,7 +657,12 @@ def cli_build(args: argparse.Namespace) -> int:
                 "all": [build_fmu, build_nav_fmu, build_supply_fmu]}
     if model not in builders:
         raise BuildError(f"unknown model {model!r}; expected one of {list(builders)}")
+    asked = getattr(args, "platforms", None)
+    platforms = parse_platforms(asked) if asked is not None else None  # None: keep an up-to-date cross build
+    if platforms and (cross_targets(2, platforms) or cross_targets(3, platforms)):
+        zig_command()  # no ziglang: one line before anything is built
     for b in builders[model]:  # model by model (the plant first), each in every requested FMI version
         for v in versions:
-            print(b(v, getattr(args, "out", None), force=bool(getattr(args, "force", False))))
+            print(b(v, getattr(args, "out", None), force=bool(getattr(args, "force", False)),
+                    platforms=platforms))
     return 0

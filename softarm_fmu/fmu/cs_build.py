@@ -399,10 +399,11 @@ def fmu_filename(m: CSModel, fmi_version: int | str) -> str:
 
 
 def build_cs_fmu(m: CSModel, fmi_version: int | str = 2, out_dir: str | Path | None = None, *,
-                 force: bool = False) -> Path:
+                 force: bool = False, platforms: str | Sequence[str] | None = None) -> Path:
     """Build ``m`` for ``fmi_version`` into ``out_dir`` (default: the plant's build folder).
 
-    Incremental like :func:`softarm_fmu.fmu.build.build_fmu` (stamp ``<fmu>.stamp``).
+    Incremental like :func:`softarm_fmu.fmu.build.build_fmu` (stamp ``<fmu>.stamp``), with
+    its ``platforms`` (cross binaries by ``ziglang``; ``None``: reuse any, build linux64).
 
     Raises
     ------
@@ -411,6 +412,8 @@ def build_cs_fmu(m: CSModel, fmi_version: int | str = 2, out_dir: str | Path | N
         missing exported FMI functions.
     """
     v = build.fmi_major(fmi_version)
+    if platforms is not None:
+        platforms = build.parse_platforms(platforms)
     out = (Path(out_dir) if out_dir is not None else default_build_dir()).resolve()
     out.mkdir(parents=True, exist_ok=True)
     src = fmu_src_dir(m.identifier)
@@ -420,11 +423,11 @@ def build_cs_fmu(m: CSModel, fmi_version: int | str = 2, out_dir: str | Path | N
             ensure_vr_header(m, src)
         cc = build.compiler()
         content = content_digest(m, src)
-        digest = build.build_digest(v, content, cc)
         c_files, headers = source_files(m, v, src)
         c_names = [p.name for p in c_files]
         token = fmu_token(m, v, content, c_names)
-        if not force and build._stamp_matches(fmu, build.read_stamp(fmu), digest, token):
+        fresh, wanted, digest = build.reusable(fmu, build.read_stamp(fmu), v, content, cc, token, platforms)
+        if not force and fresh:
             return fmu
         with tempfile.TemporaryDirectory(prefix=f"{m.identifier.lower()}-", dir=out) as tmp:
             stage = Path(tmp) / "fmu"
@@ -436,13 +439,12 @@ def build_cs_fmu(m: CSModel, fmi_version: int | str = 2, out_dir: str | Path | N
             (stage / "modelDescription.xml").write_text(model_description(m, v, token, c_names))
             if v == 3:
                 (sources / "buildDescription.xml").write_text(build_description(m, c_names))
-            lib = build._compile(stage, v, c_names, cc, identifier=m.identifier)
-            missing = build.exported_missing(lib, build.required_functions(v))
-            if missing:
-                raise BuildError(f"the FMI {v}.0 {m.identifier} binary does not export {missing}")
+            build.compile_binaries(stage, v, c_names, cc, wanted, identifier=m.identifier)
+            binaries = sorted(p.relative_to(stage).as_posix() for p in (stage / "binaries").rglob("*") if p.is_file())
             build._zip(stage, fmu)
         info = {"digest": digest, "content_digest": content, "token": token, "fmi_version": v,
-                "platform": build.platform_dir(v), "compiler": shlex.join(cc),
+                "platform": build.platform_dir(v), "platforms": list(wanted), "binaries": binaries,
+                "compiler": shlex.join(cc),
                 "sources": [p.name for p in c_files + headers],
                 "fmu_size": fmu.stat().st_size, "fmu_sha256": build.fmu_file_digest(fmu)}
         build.stamp_path(fmu).write_text(json.dumps(info, indent=1) + "\n")

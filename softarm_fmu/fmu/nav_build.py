@@ -114,10 +114,12 @@ def fmu_filename(fmi_version: int | str) -> str:
     return cs_build.fmu_filename(NAV, fmi_version)
 
 
-def build_nav_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, force: bool = False) -> Path:
+def build_nav_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *, force: bool = False,
+                  platforms: str | Sequence[str] | None = None) -> Path:
     """Build SoftArmNav for ``fmi_version`` into ``out_dir`` (default: the plant's build folder).
 
-    Incremental like :func:`softarm_fmu.fmu.build.build_fmu` (stamp ``<fmu>.stamp``).
+    Incremental like :func:`softarm_fmu.fmu.build.build_fmu` (stamp ``<fmu>.stamp``);
+    ``platforms`` as there (cross binaries, ``None``: reuse any platform set, build linux64).
 
     Raises
     ------
@@ -125,7 +127,7 @@ def build_nav_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None,
         No compiler, incomplete sources, a compiler error (its output in the message) or
         missing exported FMI functions.
     """
-    return cs_build.build_cs_fmu(NAV, fmi_version, out_dir, force=force)
+    return cs_build.build_cs_fmu(NAV, fmi_version, out_dir, force=force, platforms=platforms)
 
 
 __all__ = ["MODEL", "HEADER", "NAV", "vr_header", "ensure_vr_header", "model_description", "build_nav_fmu",

@@ -84,9 +84,12 @@ def fmu_filename(fmi_version: int | str) -> str:
 
 
 def build_supply_fmu(fmi_version: int | str = 2, out_dir: str | Path | None = None, *,
-                     force: bool = False) -> Path:
-    """Build SoftArmSupply for ``fmi_version`` into ``out_dir`` (default: the plant's build folder)."""
-    return cs_build.build_cs_fmu(SUPPLY, fmi_version, out_dir, force=force)
+                     force: bool = False, platforms: str | Sequence[str] | None = None) -> Path:
+    """Build SoftArmSupply for ``fmi_version`` into ``out_dir`` (default: the plant's build folder).
+
+    ``platforms`` as :func:`softarm_fmu.fmu.build.build_fmu`'s (cross binaries by ziglang).
+    """
+    return cs_build.build_cs_fmu(SUPPLY, fmi_version, out_dir, force=force, platforms=platforms)
 
 
 __all__ = ["MODEL", "HEADER", "SUPPLY", "vr_header", "ensure_vr_header", "model_description",
