@@ -83,7 +83,8 @@ def cli_run(args: argparse.Namespace) -> int:
     if avoidance is None:  # not asked: body where the plant has its outputs, else tip with a note
         from .run import _fmu_file, resolve_avoidance
 
-        avoidance, note = resolve_avoidance(_fmu_file(fmu, int(args.fmi)), None)
+        fmu = _fmu_file(fmu, int(args.fmi))  # loaded once, used for the run too
+        avoidance, note = resolve_avoidance(fmu, None)
         if note:
             print(f"softarm run: {note}", file=sys.stderr)
     try:
