@@ -21,9 +21,10 @@ Obstacle kinds (``obs_kind``): :data:`OBSTACLE_KINDS`.  Goal indices are 0-based
 """
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Sequence
 
+from . import cs_layout
+from .cs_layout import layout
 from ..variables import Q_MAX_DEFAULT, Q_MIN_DEFAULT, Q_START_DEFAULT, Q_UNITS, TABLE1, Variable
 
 #: ``modelIdentifier`` / ``modelName`` of the controller FMU.
@@ -145,36 +146,18 @@ _DECLARED: tuple[Variable, ...] = (
     _b("sensed", "an obstacle is within the sensor range (r_o valid)"),
 )
 
+_LAYOUT = layout("SoftArmNav", _DECLARED)
 #: Order of the types in the value-reference layout.
-TYPES: tuple[str, ...] = ("Float64", "Int32", "Boolean")
-
-
-def _layout(decl: Sequence[Variable]) -> tuple[Variable, ...]:
-    out: dict[str, Variable] = {}
-    vr = 1  # 0 is time
-    for t in TYPES:
-        for v in decl:
-            if v.type == t:
-                out[v.name] = replace(v, vr=vr)
-                vr += v.size
-    return tuple(out[v.name] for v in decl)
-
-
+TYPES: tuple[str, ...] = cs_layout.TYPES
 #: All variables with their value references, in declaration order.
-VARIABLES: tuple[Variable, ...] = _layout(_DECLARED)
+VARIABLES: tuple[Variable, ...] = _LAYOUT.variables
 #: Value reference of the independent variable (FMI 3.0 only).
-VR_TIME = 0
+VR_TIME = cs_layout.VR_TIME
 #: First value reference and number of scalars of each type.
-FIRST_VR: dict[str, int] = {t: min(v.vr for v in VARIABLES if v.type == t) for t in TYPES}
-COUNT: dict[str, int] = {t: sum(v.size for v in VARIABLES if v.type == t) for t in TYPES}
-
-
-def by_name(name: str) -> Variable:
-    """The SoftArmNav variable called ``name`` (KeyError listing the known names)."""
-    for v in VARIABLES:
-        if v.name == name:
-            return v
-    raise KeyError(f"no SoftArmNav variable {name!r}; known: {[v.name for v in VARIABLES]}")
+FIRST_VR: dict[str, int] = _LAYOUT.first_vr
+COUNT: dict[str, int] = _LAYOUT.count
+#: The SoftArmNav variable called ``name`` (``VariableError``, a ``KeyError``, listing the known names).
+by_name = _LAYOUT.by_name
 
 
 __all__ = ["MODEL_IDENTIFIER", "MAX_GOALS", "MAX_OBSTACLES", "OBSTACLE_KINDS", "FIELDS", "GAIN_DEFAULTS",
