@@ -89,7 +89,9 @@ def test_binary_formats(cross, v):
         lib = unzip / "binaries" / folder / f"SoftArm{sfx}"
         info = binformat.binary_info(lib)
         assert (info.format, info.arch, info.shared_library) == (fmt, arch, True), (folder, info)
-        head = lib.read_bytes()[:4096]
+        data = lib.read_bytes()
+        assert b"softarm-cross-" not in data, f"{folder}: the build's scratch path is in the binary (not reproducible)"
+        head = data[:4096]
         if fmt == "PE32+":  # independent of the reader: MZ, PE, machine AMD64, PE32+ magic
             pe = int.from_bytes(head[0x3C:0x40], "little")
             assert head[:2] == b"MZ" and head[pe:pe + 4] == b"PE\0\0"

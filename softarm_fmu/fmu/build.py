@@ -363,7 +363,9 @@ def _compile_cross(stage: Path, fmi_version: int, c_names: Sequence[str], platfo
             work = Path(scratch) / folder
             work.mkdir()
             lib = work / (identifier + suffix)
-            cmd = (zig + ["cc", "-target", target] + list(CFLAGS) + list(CROSS_CFLAGS)
+            # a dylib records its install name: the build's scratch path unless told (reproducible builds)
+            name = [f"-Wl,-install_name,@rpath/{lib.name}"] if suffix == ".dylib" else []
+            cmd = (zig + ["cc", "-target", target] + list(CFLAGS) + list(CROSS_CFLAGS) + name
                    + [f"-I{sources}", f"-I{fmi_headers_dir()}"] + [str(sources / n) for n in c_names]
                    + ["-o", str(lib)] + list(LIBS))
             try:
