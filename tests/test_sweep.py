@@ -208,3 +208,25 @@ def test_one_swept_parameter_is_a_one_row_map_and_more_are_panels() -> None:
     g1 = sweep.heatmap_grids(one, sweep.parse_axes(["a=1,2"]))
     assert g1["y"] is None and g1["panels"][0]["success_rate"] == [[0.0, 1.0]]
     assert sweep.heatmap_grids(one[:1], sweep.parse_axes(["a=1"])) == {"x": None, "y": None, "panels": []}
+
+
+def test_a_bad_out_is_refused_before_any_run(tmp_path, monkeypatch, capsys) -> None:
+    """``--out`` naming a file: exit 2 and one line, and not a single run is started."""
+    from softarm_fmu.studies import sweep
+
+    started = []
+    monkeypatch.setattr(sweep, "run_sweep", lambda *a, **k: started.append(1) or [])
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert main(["sweep", "fig5", "--param", "K_v=40", "--out", str(afile)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert started == [] and len(err) == 1 and "is a file" in err[0]
+
+
+def test_a_rerun_replaces_the_folder_as_a_whole(tmp_path) -> None:
+    """A second sweep into the same --out leaves no file of the first (no stale heat maps)."""
+    out = tmp_path / "sw"
+    assert main(["sweep", "fig5", "--param", "K_v=40,45", "--out", str(out)]) == 0
+    assert (out / "success_rate.png").exists()
+    assert main(["sweep", "fig5", "--param", "K_v=40", "--out", str(out)]) == 0  # one cell: no heat map
+    assert not (out / "success_rate.png").exists() and (out / "cells.csv").exists()

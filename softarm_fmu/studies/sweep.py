@@ -533,6 +533,11 @@ def format_cells(cells: Sequence[dict[str, Any]], axes: Sequence[Axis]) -> str:
     return "\n".join(lines)
 
 
+#: What a sweep's output folder holds (an existing ``--out`` with anything else is refused).
+SWEEP_FILES: tuple[str, ...] = ("cells.csv", "cells.parquet", "runs.csv", "runs.parquet", "heatmaps.json",
+                                "sweep.json", "success_rate.png", "median_time_to_goal.png")
+
+
 def cli_sweep(args: argparse.Namespace) -> int:
     """``softarm sweep SCENARIO|--env NAME [--seeds N] --param NAME=VALUES ...``."""
     from ..fmi import load_fmu
@@ -558,7 +563,10 @@ def cli_sweep(args: argparse.Namespace) -> int:
     fmi = int(getattr(args, "fmi", 2) or 2)
     fmu = build_fmu(fmi)
     check_axes(axes, load_fmu(fmu))
-    out = Path(args.out) if getattr(args, "out", None) else Path("out") / "sweep"
+    from ..outdir import check_out_dir, staged_dir
+
+    out = check_out_dir(Path(args.out) if getattr(args, "out", None) else Path("out") / "sweep",
+                        allowed=SWEEP_FILES)  # before any run: a bad --out costs nothing
     t0 = time.perf_counter()
     rows = run_sweep(axes, fmu, controller=str(args.controller), scenario=scenario, env=env, seeds=seeds,
                      duration=duration, workers=workers, dask=dask, progress=True)
@@ -567,7 +575,9 @@ def cli_sweep(args: argparse.Namespace) -> int:
                 else ("serial" if workers == 1 else f"{workers} processes"))
     meta = {"scene": scenario, "env": env, "seeds": seeds if env else None, "controller": str(args.controller),
             "fmi": fmi, "duration": duration, "executor": executor, "wall_time_s": wall}
-    res = write_sweep(rows, axes, out, plots=not getattr(args, "no_plots", False), meta=meta)
+    with staged_dir(out) as stage:  # the old complete result or the new one, never a mix
+        res = write_sweep(rows, axes, stage, plots=not getattr(args, "no_plots", False), meta=meta)
+    res["files"] = [out / Path(f).name for f in res["files"]]
     n_cells = len(res["cells"])
     print(f"sweep: {n_cells} cell(s) x {len(rows) // max(n_cells, 1)} scene(s) = {len(rows)} runs "
           f"({args.controller}, {executor}) in {wall:.1f} s")
