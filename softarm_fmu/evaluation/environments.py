@@ -377,9 +377,10 @@ def _body_obstacle(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, g
     raise ParameterError(f"obstacle kind {kind!r}: expected one of {list(ALL_KINDS)}")
 
 
-def _draw_body(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, body0: np.ndarray,
-               r: float) -> tuple[np.ndarray, list[Any], list[str]] | None:
-    """Goal and obstacles of the ``body``/``mixed`` distributions (the rules of :func:`_draw_paper`)."""
+def _draw_goal(rng: np.random.Generator, spec: Any, tip0: np.ndarray,
+               body0: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Heading ``psi``, goal, and the points obstacles must keep clear of (goal, the column
+    below it, the start body); draws ``psi``, the distance and the height, in that order."""
     psi = rng.uniform(-math.pi, math.pi)
     dist = rng.uniform(*spec.goal_distance)
     hz = rng.uniform(*spec.goal_height)
@@ -387,7 +388,13 @@ def _draw_body(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, body0
         + np.array([0.0, 0.0, hz])
     column = np.column_stack([np.full(N_BODY, goal[0]), np.full(N_BODY, goal[1]),
                               np.linspace(0.0, goal[2], N_BODY)])
-    keep_out = np.vstack([goal[None, :], column, body0])
+    return psi, goal, np.vstack([goal[None, :], column, body0])
+
+
+def _draw_body(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, body0: np.ndarray,
+               r: float) -> tuple[np.ndarray, list[Any], list[str]] | None:
+    """Goal and obstacles of the ``body``/``mixed`` distributions (the rules of :func:`_draw_paper`)."""
+    psi, goal, keep_out = _draw_goal(rng, spec, tip0, body0)
     obstacles: list[Any] = []
     kinds: list[str] = []
     for _k in range(int(rng.integers(spec.n_obstacles[0], spec.n_obstacles[1] + 1))):
@@ -425,14 +432,7 @@ def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, bod
     """Goal and obstacles of the ``paper`` distribution, or ``None`` if an obstacle did not fit."""
     from ..world.obstacles import min_signed_distance
 
-    psi = rng.uniform(-math.pi, math.pi)
-    dist = rng.uniform(*spec.goal_distance)
-    hz = rng.uniform(*spec.goal_height)
-    goal = np.array([tip0[0], tip0[1], 0.0]) + dist * np.array([math.cos(psi), math.sin(psi), 0.0]) \
-        + np.array([0.0, 0.0, hz])
-    column = np.column_stack([np.full(N_BODY, goal[0]), np.full(N_BODY, goal[1]),
-                              np.linspace(0.0, goal[2], N_BODY)])
-    keep_out = np.vstack([goal[None, :], column, body0])
+    psi, goal, keep_out = _draw_goal(rng, spec, tip0, body0)
     obstacles: list[Any] = []
     kinds: list[str] = []
     for _k in range(int(rng.integers(spec.n_obstacles[0], spec.n_obstacles[1] + 1))):
