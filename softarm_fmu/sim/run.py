@@ -138,6 +138,35 @@ def _signed_distance(obstacles: Sequence[Any]) -> Callable[[np.ndarray], np.ndar
     return lambda pts: min_signed_distance(obs, pts)
 
 
+@dataclass(frozen=True)
+class RunInputs:
+    """What one run is made of, resolved from what the caller gave (see :func:`resolve_inputs`)."""
+
+    scenario: Any
+    gain_overrides: dict[str, Any]
+    plant_overrides: dict[str, Any]
+    gains: Any
+    fmu: FMUFile
+    plant_params: dict[str, Any]
+
+
+def resolve_inputs(scenario: Any, params: Sequence[str] | Mapping[str, Any] | None, fmu: Any,
+                   fmi: int | str, ideal: bool = False) -> RunInputs:
+    """Scenario, gains, plant FMU and plant parameters of a run (``ideal``: all ``tau`` = 0 first).
+
+    Shared by every way of running a scenario (this module, the systems master, the supply loop).
+    """
+    from ..controller.gains import gains_from_overrides
+
+    sc = _load_scenario(scenario)
+    gain_over, plant = parse_params(params)
+    gains = gains_from_overrides(gain_over)
+    f = _fmu_file(fmu, fmi)
+    plant_params: dict[str, Any] = {"tau": 0.0} if ideal else {}
+    plant_params.update(plant)
+    return RunInputs(sc, gain_over, plant, gains, f, plant_params)
+
+
 def execute(
     scenario: Any,
     controller: str = "mfi",
@@ -171,18 +200,11 @@ def execute(
     RunIncomplete
         If the run ends early (``partial``: the recorded part).
     """
-    from ..controller.gains import gains_from_overrides
-
     if controller not in ("mfi", "efp") and make_controller is None:
         raise ParameterError(f"controller {controller!r} is not one of 'mfi', 'efp'")
-    sc = _load_scenario(scenario)
-    gain_over, plant = parse_params(params)
-    gains = gains_from_overrides(gain_over)
-    f = _fmu_file(fmu, fmi)
-    plant_params: dict[str, Any] = {}
-    if ideal:
-        plant_params["tau"] = 0.0
-    plant_params.update(plant)
+    ri = resolve_inputs(scenario, params, fmu, fmi, ideal)
+    sc, gain_over, plant, gains, f, plant_params = (ri.scenario, ri.gain_overrides, ri.plant_overrides,
+                                                    ri.gains, ri.fmu, ri.plant_params)
     check_plant_parameters(f, plant_params)  # fail on a bad name/value before running anything
     note = None
     if make_controller is None:

@@ -92,7 +92,6 @@ def _element_values(f: FMUFile, key: str, value: Any) -> list[tuple[str, str, fl
 def _ssv(name: str, entries: Sequence[tuple[str, str, float]]) -> str:
     root = ET.Element(_q(SSV_NS, "ParameterSet"), {"version": "1.0", "name": name})
     params = ET.SubElement(root, _q(SSV_NS, "Parameters"))
-    tag = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
     for n, t, v in entries:
         p = ET.SubElement(params, _q(SSV_NS, "Parameter"), {"name": n})
         if t == "Boolean":

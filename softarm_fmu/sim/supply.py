@@ -77,15 +77,11 @@ def supply_loop(scenario: Any, controller: str = "mfi", fmi: int | str = 2,
     SoftArmSupply parameters by name (checked against their physical ranges here, and by
     the FMU).  ``p_start`` defaults to the scenario's start pressure.
     """
-    from ..controller.gains import gains_from_overrides
     from .pair import PLANT_OUTPUTS, nav_parameters
-    from .params import parse_params
-    from .run import _fmu_file, _load_scenario
+    from .run import resolve_inputs
 
-    sc = _load_scenario(scenario)
-    gain_over, plant = parse_params(params)
-    gains = gains_from_overrides(gain_over)
-    f = _fmu_file(fmu, fmi)
+    ri = resolve_inputs(scenario, params, fmu, fmi, False)
+    sc, gains, f, plant = ri.scenario, ri.gains, ri.fmu, ri.plant_overrides
     if nav_fmu is None:
         from ..fmu.nav_build import build_nav_fmu
 

@@ -863,18 +863,10 @@ def closed_loop(scenario: Any, controller: str = "mfi", fmi: int | str = 2,
     The same run as :func:`softarm_fmu.sim.run.execute` (same parameters).  Returns
     ``(system, scenario, gains)``.
     """
-    from ..controller.gains import gains_from_overrides
-    from .params import parse_params
-    from .run import _default_controller_factory, _fmu_file, _load_scenario
+    from .run import _default_controller_factory, resolve_inputs
 
-    sc = _load_scenario(scenario)
-    gain_over, plant = parse_params(params)
-    gains = gains_from_overrides(gain_over)
-    f = _fmu_file(fmu, fmi)
-    plant_params: dict[str, Any] = {}
-    if ideal:
-        plant_params["tau"] = 0.0
-    plant_params.update(plant)
+    ri = resolve_inputs(scenario, params, fmu, fmi, ideal)
+    sc, gains, f, plant_params = ri.scenario, ri.gains, ri.fmu, ri.plant_params
     q0 = [float(x) for x in np.asarray(sc.q_start, dtype=float).reshape(-1)]
     factory = make_controller or _default_controller_factory(controller, gains, sc)
     comps = [
@@ -908,15 +900,11 @@ def nav_loop(scenario: Any, controller: str = "mfi", fmi: int | str = 2,
     ``plant.`` overrides); more goals or obstacles than SoftArmNav holds is a
     :class:`~softarm_fmu.errors.ParameterError` naming the count and the capacity.
     """
-    from ..controller.gains import gains_from_overrides
     from .pair import PLANT_OUTPUTS, nav_parameters
-    from .params import parse_params
-    from .run import _fmu_file, _load_scenario
+    from .run import resolve_inputs
 
-    sc = _load_scenario(scenario)
-    gain_over, plant = parse_params(params)
-    gains = gains_from_overrides(gain_over)
-    f = _fmu_file(fmu, fmi)
+    ri = resolve_inputs(scenario, params, fmu, fmi, False)
+    sc, gains, f, plant = ri.scenario, ri.gains, ri.fmu, ri.plant_overrides
     if nav_fmu is None:
         from ..fmu.nav_build import build_nav_fmu
 
