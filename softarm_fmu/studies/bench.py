@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import math
 import numbers
@@ -97,6 +98,23 @@ def _init_pool_worker(fmu_path: str, params: list[str]) -> None:
     util.Finalize(None, remove_extracted, exitpriority=100)
     atexit.register(remove_extracted)
     _init_worker(fmu_path, params)
+
+
+#: Environments kept per process by :func:`_environment` (a bench runs each seed 3+ times).
+ENV_CACHE_SIZE = 4096
+
+
+@functools.lru_cache(maxsize=ENV_CACHE_SIZE)
+def _environment_cached(gen: Any, seed: int, dist: str, duration: float | None) -> Any:
+    return gen(seed, dist, duration=duration)
+
+
+def _environment(seed: int, dist: str, duration: float | None = None) -> Any:
+    """:func:`generate` once per (seed, distribution, duration) in this process: every run of a
+    seed (each controller and mode, the reference, ``environments.json``) shares one environment
+    (generation, rejection sampling, costs more than a run's co-simulation).  Keyed by the
+    module's ``generate`` too, so a replaced ``generate`` is honoured."""
+    return _environment_cached(generate, int(seed), str(dist), duration)
 
 
 def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
@@ -207,7 +225,7 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
     duration = task[2] if len(task) > 2 else None
     dist = str(task[3]) if len(task) > 3 and task[3] is not None else "paper"
     avoidance = str(task[4]) if len(task) > 4 and task[4] is not None else "tip"
-    env = generate(seed, dist, duration=duration)
+    env = _environment(seed, dist, duration)
     sc = env.scenario
     kind = controller
     if controller == REFERENCE:
@@ -535,7 +553,12 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
             pool = ctx.Pool(effective_workers(workers, len(tasks)), initializer=_init_pool_worker,
                             initargs=(str(fmu), list(params)))
             try:
-                for row in pool.imap_unordered(run_one, tasks, chunksize=1):
+                # a seed's runs to one worker (one environment generation per seed) when there
+                # are enough seeds to keep the workers busy; else one run at a time
+                n_w = effective_workers(workers, len(tasks))
+                per_seed = len(modes) * len(main) + (1 if with_ref else 0)
+                chunk = per_seed if len(tasks) >= 4 * n_w * per_seed else 1
+                for row in pool.imap_unordered(run_one, tasks, chunksize=chunk):
                     rows.append(row)
                     if bar is not None:
                         bar.update(1)
@@ -572,16 +595,16 @@ def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (),
     check_out_dir(out, allowed=BENCH_FILES)
     seeds = range(n)
     with staged_dir(out) as stage:
-        envs = []
-        for s in seeds:
-            e = generate(s, distribution)
-            envs.append({"seed": s, "distribution": e.distribution, "kinds": list(e.kinds),
-                         "scenario": environment_dict(e.scenario)})
-        (stage / "environments.json").write_text(json.dumps(json_safe(envs), indent=1, allow_nan=False) + "\n")
         t0 = time.perf_counter()
         rows = run_bench(seeds, fmu, params, workers, progress=progress, distribution=distribution,
                          reference=True, dask=dask, modes=modes, controllers=controllers)
         wall = time.perf_counter() - t0
+        envs = []  # after the runs: a serial bench generated them already (_environment)
+        for s in seeds:
+            e = _environment(s, distribution)
+            envs.append({"seed": s, "distribution": e.distribution, "kinds": list(e.kinds),
+                         "scenario": environment_dict(e.scenario)})
+        (stage / "environments.json").write_text(json.dumps(json_safe(envs), indent=1, allow_nan=False) + "\n")
         write_csv(rows, stage / "runs.csv")
         summary = summarise(rows)
         summary.update(seeds=n, distribution=distribution, workers=workers, modes=list(modes),
