@@ -79,10 +79,19 @@ def vee(m: Sequence[Sequence[float]]) -> Vec3:
 
 def matmul(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]) -> Mat3:
     """Product of two 3x3 matrices."""
-    return tuple(  # type: ignore[return-value]
-        tuple(a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for j in range(3))
-        for i in range(3)
-    )
+    # unrolled: the same products and sums, in the same order, as
+    # a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for each (i, j)
+    b0, b1, b2 = b[0], b[1], b[2]
+    b00, b01, b02 = b0[0], b0[1], b0[2]
+    b10, b11, b12 = b1[0], b1[1], b1[2]
+    b20, b21, b22 = b2[0], b2[1], b2[2]
+    r0, r1, r2 = a[0], a[1], a[2]
+    a00, a01, a02 = r0[0], r0[1], r0[2]
+    a10, a11, a12 = r1[0], r1[1], r1[2]
+    a20, a21, a22 = r2[0], r2[1], r2[2]
+    return ((a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21, a00 * b02 + a01 * b12 + a02 * b22),
+            (a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21, a10 * b02 + a11 * b12 + a12 * b22),
+            (a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21, a20 * b02 + a21 * b12 + a22 * b22))
 
 
 def matvec(a: Sequence[Sequence[float]], v: Sequence[float]) -> Vec3:
