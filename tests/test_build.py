@@ -49,6 +49,7 @@ def src_copy(tmp_path, monkeypatch) -> Path:
     """A private copy of fmu_src/SoftArm, used as the project root by the build."""
     root = tmp_path / "root"
     shutil.copytree(fmu_src_dir(), root / "fmu_src" / "SoftArm")
+    shutil.copytree(fmu_src_dir().parent / "common", root / "fmu_src" / "common")  # fmi2_log.h
     monkeypatch.setenv("SOFTARM_ROOT", str(root))
     return root / "fmu_src" / "SoftArm"
 
@@ -76,8 +77,9 @@ def test_zip_layout(fmu_paths, v):
     other = "fmi3Functions.c" if v == 2 else "fmi2Functions.c"
     c_files = sorted(p.name for p in src.glob("*.c") if p.name != other)
     headers = sorted(p.name for p in src.glob("*.h"))
+    shared = ["fmi2_log.h"]  # from fmu_src/common: the '%'-escaping FMI 2.0 logger call
     expected = {"modelDescription.xml", f"binaries/{build.platform_dir(v)}/SoftArm{build.library_suffix()}"}
-    expected |= {f"sources/{n}" for n in c_files + headers}
+    expected |= {f"sources/{n}" for n in c_files + headers + shared}
     if v == 3:
         expected.add("sources/buildDescription.xml")
     with zipfile.ZipFile(fmu) as zf:
@@ -86,6 +88,8 @@ def test_zip_layout(fmu_paths, v):
         assert f"fmi{v}Functions.c" in c_files and "vr.h" in headers and "model.h" in headers
         for n in c_files + headers:  # the shipped sources are the checkout's
             assert zf.read(f"sources/{n}") == (src / n).read_bytes(), n
+        for n in shared:
+            assert zf.read(f"sources/{n}") == (src.parent / "common" / n).read_bytes(), n
     mdl = read_model_description(str(fmu))
     if v == 2:  # FMI 2.0 lists its C files in <SourceFiles>
         assert sorted(mdl.buildConfigurations[0].sourceFileSets[0].sourceFiles) == c_files
@@ -148,6 +152,17 @@ def test_source_change_rebuilds_with_a_new_token(tmp_path, src_copy, compile_cal
     assert new_token != token and new_token == build.fmu_token(3, build.content_digest(src_copy), src_copy)
     with zipfile.ZipFile(fmu2) as zf:
         assert zf.read("sources/model.c").endswith(b"/* an edit */\n")
+
+
+def test_shared_header_change_makes_the_build_stale(tmp_path, src_copy):
+    out = tmp_path / "out"
+    build.build_fmu(2, out)
+    assert build.is_up_to_date(2, out)
+    with open(src_copy.parent / "common" / "fmi2_log.h", "a") as fh:
+        fh.write("\n/* an edit */\n")
+    assert not build.is_up_to_date(2, out)
+    with zipfile.ZipFile(build.build_fmu(2, out)) as zf:
+        assert zf.read("sources/fmi2_log.h").endswith(b"/* an edit */\n")
 
 
 def test_stale_vr_header_is_regenerated(tmp_path, src_copy):

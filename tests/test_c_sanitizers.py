@@ -56,8 +56,8 @@ def test_driver_clean_under_asan_ubsan(fmi_version: int, tmp_path: Path) -> None
     gcc = shutil.which("gcc")
     assert gcc is not None, "gcc is required for the sanitizer build and was not found on PATH"
     exe = tmp_path / f"driver{fmi_version}"
-    cmd = ([gcc] + CFLAGS + [f"-DSA_DRIVER_FMI={fmi_version}", f"-I{SRC}", f"-I{_fmi_headers()}",
-                             str(DRIVER)]
+    cmd = ([gcc] + CFLAGS + [f"-DSA_DRIVER_FMI={fmi_version}", f"-I{SRC}", f"-I{SRC.parent / 'common'}",
+                             f"-I{_fmi_headers()}", str(DRIVER)]
            + [str(p) for p in _sources(fmi_version)] + ["-o", str(exe), "-lm"])
     build = subprocess.run(cmd, capture_output=True, text=True, errors="replace", timeout=300)
     assert build.returncode == 0, f"compile failed:\n$ {' '.join(cmd)}\n{build.stdout}{build.stderr}"

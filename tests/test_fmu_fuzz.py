@@ -75,7 +75,8 @@ def _sanitized_fmu(fmu: Path, fmi_version: int, out: Path) -> Path:
     so.parent.mkdir(parents=True, exist_ok=True)
     cflags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-g", "-fsanitize=address,undefined",
               "-fno-omit-frame-pointer", "-fPIC", "-shared"]
-    cmd = (["gcc"] + cflags + [f"-I{SRC}", f"-I{Path(fmpy.__file__).parent / 'c-code'}"]
+    cmd = (["gcc"] + cflags + [f"-I{SRC}", f"-I{SRC.parent / 'common'}",
+                               f"-I{Path(fmpy.__file__).parent / 'c-code'}"]
            + [str(p) for p in sorted(SRC.glob("*.c")) if p.name != other] + ["-o", str(so), "-lm"])
     build = subprocess.run(cmd, capture_output=True, text=True, errors="replace", timeout=300)
     assert build.returncode == 0, f"sanitizer build failed:\n{' '.join(cmd)}\n{build.stderr}"

@@ -57,6 +57,7 @@ def src_copy(tmp_path, monkeypatch) -> Path:
     """A private copy of fmu_src/SoftArm, used as the project root by the build."""
     root = tmp_path / "root"
     shutil.copytree(fmu_src_dir(), root / "fmu_src" / "SoftArm")
+    shutil.copytree(fmu_src_dir().parent / "common", root / "fmu_src" / "common")  # fmi2_log.h
     monkeypatch.setenv("SOFTARM_ROOT", str(root))
     return root / "fmu_src" / "SoftArm"
 

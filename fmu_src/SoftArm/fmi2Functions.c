@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_log.h"
 #include "fmu_instance.h"
 
 #define FMI2_MAGIC 0x32414153u /* "SAA2" */
@@ -28,21 +29,11 @@ typedef struct {
     fmi2ComponentEnvironment env;
 } fmi2_inst;
 
-/* The FMI 2.0 logger treats the message as a printf format: escape '%'. */
+/* The FMI 2.0 logger treats the message as a printf format: fmi2_log.h escapes '%'. */
 static void emit2(void *host, sa_status st, const char *category, const char *message)
 {
     fmi2_inst *c = (fmi2_inst *)host;
-    char buf[2100];
-    size_t i = 0;
-    if (!c->logger)
-        return;
-    for (; *message && i + 2 < sizeof buf; ++message) {
-        if (*message == '%')
-            buf[i++] = '%';
-        buf[i++] = *message;
-    }
-    buf[i] = '\0';
-    c->logger(c->env, c->in.name, (fmi2Status)st, category, buf);
+    fmi2_log_escaped(c->logger, c->env, c->in.name, (fmi2Status)st, category, message);
 }
 
 static sa_instance *get_inst(fmi2Component c)

@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_log.h"
 #include "cs_fmu.h"
 
 #define FMI2_MAGIC 0x32534D43u /* "CMS2" */
@@ -23,21 +24,11 @@ typedef struct {
 
 /* One allocation: this wrapper, then the instance's storage and model data (cs_alloc_size). */
 
-/* The FMI 2.0 logger treats the message as a printf format: escape '%'. */
+/* The FMI 2.0 logger treats the message as a printf format: fmi2_log.h escapes '%'. */
 static void emit2(void *host, cs_status st, const char *category, const char *message)
 {
     fmi2_inst *c = (fmi2_inst *)host;
-    char buf[2100];
-    size_t i = 0;
-    if (!c->logger)
-        return;
-    for (; *message && i + 2 < sizeof buf; ++message) {
-        if (*message == '%')
-            buf[i++] = '%';
-        buf[i++] = *message;
-    }
-    buf[i] = '\0';
-    c->logger(c->env, c->in.name, (fmi2Status)st, category, buf);
+    fmi2_log_escaped(c->logger, c->env, c->in.name, (fmi2Status)st, category, message);
 }
 
 static cs_instance *get_inst(fmi2Component c)

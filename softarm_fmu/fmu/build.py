@@ -69,6 +69,10 @@ LIBS: tuple[str, ...] = ("-lm",)
 
 #: Glue file of each FMI version; the other version's glue is excluded from a build.
 GLUE = {2: "fmi2Functions.c", 3: "fmi3Functions.c"}
+#: The folder of the glue shared by the project's FMUs (``fmu_src/common``).
+COMMON = "common"
+#: Headers of ``fmu_src/common`` the plant's glue includes too (copied into its ``sources/``).
+SHARED_HEADERS: tuple[str, ...] = ("fmi2_log.h",)
 
 #: The platform of this machine's compiler (always built) and the default platform set.
 NATIVE_PLATFORM = "linux64"
@@ -251,11 +255,35 @@ def source_files(fmi_version: int | str, src: Path | None = None) -> tuple[list[
     src = Path(src) if src is not None else fmu_src_dir()
     other = GLUE[5 - v]
     c_files = sorted(p for p in src.glob("*.c") if p.name != other)
-    headers = sorted(src.glob("*.h"))
     names = [p.name for p in c_files]
     if GLUE[v] not in names:
         raise BuildError(f"{src} has no {GLUE[v]} (FMI {v}.0 glue); C files found: {names}")
-    return c_files, headers
+    return c_files, sorted(list(src.glob("*.h")) + shared_headers(src), key=lambda p: p.name)
+
+
+def common_dir(src: Path | None = None) -> Path:
+    """``fmu_src/common`` next to the model folder ``src`` (default: the sources in use)."""
+    return (Path(src) if src is not None else fmu_src_dir()).parent / COMMON
+
+
+def shared_headers(src: Path | None = None) -> list[Path]:
+    """The headers of :data:`SHARED_HEADERS` in :func:`common_dir` (the plant's build ships them too).
+
+    Raises
+    ------
+    BuildError
+        If one is missing, or the model folder holds a file of the same name.
+    """
+    src = Path(src) if src is not None else fmu_src_dir()
+    out = []
+    for name in SHARED_HEADERS:
+        p = common_dir(src) / name
+        if not p.is_file():
+            raise BuildError(f"{p} not found: the plant's FMI glue includes {name} from {common_dir(src)}")
+        if (src / name).exists():
+            raise BuildError(f"{src} and {common_dir(src)} both hold {name}; a file name must be unique in sources/")
+        out.append(p)
+    return out
 
 
 def ensure_vr_header(src: Path | None = None) -> bool:
@@ -284,7 +312,7 @@ def content_digest(src: Path | None = None) -> str:
     """
     src = Path(src) if src is not None else fmu_src_dir()
     h = hashlib.sha256()
-    for p in sorted(list(src.glob("*.c")) + list(src.glob("*.h"))):
+    for p in sorted(list(src.glob("*.c")) + list(src.glob("*.h")) + shared_headers(src), key=lambda p: p.name):
         h.update(b"src\0" + p.name.encode() + b"\0" + p.read_bytes() + b"\0")
     h.update(b"table\0" + repr(variables.VARIABLES).encode() + b"\0")
     for mod in _GENERATOR_MODULES + (sys.modules[__name__],):

@@ -42,7 +42,7 @@ from ..resources import default_build_dir, fmu_src_dir
 from ..variables import Variable
 
 #: Folder under ``fmu_src/`` of the glue the Co-Simulation-only FMUs share.
-COMMON = "common"
+COMMON = build.COMMON
 
 
 @dataclass(frozen=True)
@@ -347,9 +347,7 @@ def model_description(m: CSModel, fmi_version: int | str, token: str, sources: S
 
 
 # --------------------------------------------------------------------------- build
-def common_dir(src: Path | None = None) -> Path:
-    """``fmu_src/common`` next to the model folder ``src`` (default: the sources in use)."""
-    return (Path(src).parent if src is not None else fmu_src_dir(COMMON).parent) / COMMON
+common_dir = build.common_dir
 
 
 def source_files(m: CSModel, fmi_version: int | str, src: Path | None = None) -> tuple[list[Path], list[Path]]:
