@@ -418,8 +418,6 @@ def _loop(inst: FMUInstance, ctrl: Any, names: Sequence[str], rec: Recording, re
     tele_values = ctrl.telemetry_values
     read, write, do_step, step = rd.read, wr.write, inst.do_step, ctrl.step
     isfinite = np.isfinite
-    hold_steps = int(round(hold_s / dt))
-    done_at = -1
 
     def sample(k: int, t: float) -> None:
         read()
@@ -433,12 +431,7 @@ def _loop(inst: FMUInstance, ctrl: Any, names: Sequence[str], rec: Recording, re
             if v is not None:
                 buf[k] = v
 
-    sample(0, 0.0)
-    ctrl.reset(rec.q[0].copy(), rec.x_tip[0].copy())
-    for k in range(n_steps):
-        t = k * dt
-        if k:
-            sample(k, t)
+    def advance(k: int, t: float) -> None:
         u = step(*[a[k] for a in args])
         QC[k] = u
         if not isfinite(QC[k]).all():
@@ -448,16 +441,40 @@ def _loop(inst: FMUInstance, ctrl: Any, names: Sequence[str], rec: Recording, re
             record_telemetry(k)
         write()
         do_step(t, dt)
+
+    sample(0, 0.0)
+    ctrl.reset(rec.q[0].copy(), rec.x_tip[0].copy())
+    run_steps(n_steps, dt, sample, advance, record_telemetry if tele else None, result, bar,
+              (lambda: ctrl.done) if stop_when_done else None, int(round(hold_s / dt)))
+
+
+def run_steps(n_steps: int, dt: float, sample: Callable[[int, float], None], advance: Callable[[int, float], None],
+              record_telemetry: Callable[[int], None] | None, result: CosimResult, bar: Any,
+              done: Callable[[], bool] | None, hold_steps: int) -> None:
+    """The step loop of both masters (this one and :mod:`softarm_fmu.sim.system`).
+
+    Per step ``k`` (time ``t = k dt``): ``sample(k, t)`` (but for ``k = 0``, sampled before
+    the controller's reset), ``advance(k, t)`` (set-points, telemetry, the FMUs' steps),
+    ``result.steps = k + 1``, the progress bar every 64 steps.  ``done`` (``None``: run to
+    the end) ends the loop ``hold_steps`` steps after it first returns true.  After the loop
+    the final sample at ``n dt`` and its telemetry, and the bar completed.
+    """
+    done_at = -1
+    for k in range(n_steps):
+        t = k * dt
+        if k:
+            sample(k, t)
+        advance(k, t)
         result.steps = k + 1
         if bar is not None and (k & 63) == 63:
             bar.update(64)
-        if stop_when_done and done_at < 0 and ctrl.done:
+        if done is not None and done_at < 0 and done():
             done_at = k
         if done_at >= 0 and k - done_at >= hold_steps:
             n_steps = k + 1
             break
     sample(n_steps, n_steps * dt)
-    if tele:
+    if record_telemetry is not None:
         record_telemetry(n_steps)
     if bar is not None:
         bar.update(n_steps - bar.n)

@@ -56,7 +56,8 @@ from ..errors import FMUError, ParameterError, RunIncomplete, RunInterrupted, So
 from ..fmi import FMUFile, FMUInstance, load_fmu, parse_element_name
 from ..fmi.names import ERROR_STATUS, element_of
 from ..telemetry import Channel
-from .cosim import MAX_RECORD_BYTES, PLANT_PARAMETERS, RECORDED, ControllerLike, CosimResult, Recording
+from .cosim import MAX_RECORD_BYTES, PLANT_PARAMETERS, RECORDED, ControllerLike, CosimResult, Recording, \
+    run_steps
 
 __all__ = ["SystemDefinitionError", "StartValueError", "FMUComponent", "PythonComponent", "Connection",
            "connect", "System", "simulate_system", "closed_loop", "nav_loop", "plant_values", "ALGORITHMS"]
@@ -776,11 +777,8 @@ def _loop(system: System, order: Sequence[Any], primary: _FMURun, monitor: Any, 
     if isinstance(monitor, _PyRun):
         r0 = {n: rec.channels[n][0].copy() for n in ("q", "x_tip") if n in rec.channels}
         monitor.ctrl.reset(r0["q"], r0["x_tip"])
-    done_at = -1
-    for k in range(n_steps):
-        t = k * dt
-        if k:
-            sample(k, t)
+
+    def advance(k: int, t: float) -> None:
         if gs:
             for r in order:
                 r.pull()
@@ -801,19 +799,9 @@ def _loop(system: System, order: Sequence[Any], primary: _FMURun, monitor: Any, 
                 r.push()
             if has_tele:
                 record_telemetry(k)
-        result.steps = k + 1
-        if bar is not None and (k & 63) == 63:
-            bar.update(64)
-        if stop_when_done and done_at < 0 and done_fn():
-            done_at = k
-        if done_at >= 0 and k - done_at >= hold_steps:
-            n_steps = k + 1
-            break
-    sample(n_steps, n_steps * dt)
-    if has_tele:
-        record_telemetry(n_steps)
-    if bar is not None:
-        bar.update(n_steps - bar.n)
+
+    run_steps(n_steps, dt, sample, advance, record_telemetry if has_tele else None, result, bar,
+              done_fn if stop_when_done else None, hold_steps)
 
 
 def _done_reader(monitor: Any) -> Callable[[], bool]:
