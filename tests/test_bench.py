@@ -157,6 +157,37 @@ def test_obstacle_gap_against_dense_sampling() -> None:
             assert upper < 2e-3  # touching or crossing
 
 
+def test_gap_at_least_decides_as_obstacle_gap() -> None:
+    """The staged test (bounding spheres, a shortened search, then the full one) gives the decision
+    ``obstacle_gap >= min_gap`` in every case, also for thresholds a rounding error away from the gap."""
+    from softarm_fmu.world.obstacles import Box
+
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(150):
+        obs = []
+        for _k in range(2):
+            c = rng.uniform(-0.08, 0.08, 3)
+            x = rng.uniform()
+            if x < 0.2:
+                obs.append(Sphere(c, float(rng.uniform(0.01, 0.04))))
+            elif x < 0.5:
+                obs.append(Box(c, rng.uniform(0.02, 0.08, 3)))
+            else:
+                u = rng.normal(size=3)
+                u /= np.linalg.norm(u)
+                v = np.cross(u, rng.normal(size=3))
+                v /= np.linalg.norm(v)
+                obs.append(Rectangle(c, u, v, rng.uniform(0.02, 0.4, 2)))
+        g = environments.obstacle_gap(obs[0], obs[1])
+        for m in (0.04, 0.001, g, np.nextafter(g, np.inf), np.nextafter(g, -np.inf), g + 1e-10, g - 1e-10,
+                  g + 1e-4, g - 1e-4):
+            if m > 0:
+                assert environments.gap_at_least(obs[0], obs[1], float(m)) == (g >= m), (obs, m, g)
+                checked += 1
+    assert checked > 1000
+
+
 def test_obstacle_gap_of_crossing_plates_is_zero() -> None:
     a = Rectangle(np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 0, 1.0]), np.array([0.1, 0.1]))
     b = Rectangle(np.zeros(3), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), np.array([0.1, 0.1]))

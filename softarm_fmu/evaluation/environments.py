@@ -124,6 +124,8 @@ OBSTACLE_TRIES = 100
 SENSOR_RANGE = Gains().r_l
 #: Desired tip speed v_d of the default gains (the default duration) [m/s].
 V_D = Gains().v_d
+#: Bracket shrink factor of the golden-section search of segment distances.
+_GOLDEN_RATIO = (math.sqrt(5.0) - 1.0) / 2.0
 
 @dataclass(frozen=True)
 class PaperSpec:
@@ -250,6 +252,11 @@ def _start_body(q: np.ndarray, r: float, l0: float, E: float, p0: float) -> np.n
     return np.column_stack([np.full(N_BODY, q[0]), np.full(N_BODY, q[1]), s])
 
 
+#: Corner index pairs of a box's 12 edges (corners in (sx, sy, sz) binary order).
+_BOX_EDGES: tuple[list[int], list[int]] = tuple(  # type: ignore[assignment]
+    list(x) for x in zip(*[(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]))
+
+
 def _edges(ob: Any) -> tuple[np.ndarray, np.ndarray]:
     """End points ``(a, b)`` of the edges of a rectangle (4) or a box (12)."""
     from ..world.obstacles import Box, Rectangle
@@ -258,8 +265,7 @@ def _edges(ob: Any) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(ob, Rectangle):
         return c, np.roll(c, -1, axis=0)
     if isinstance(ob, Box):  # corners in (sx, sy, sz) binary order: edges differ in one sign
-        pairs = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
-        return c[[i for i, _ in pairs]], c[[j for _, j in pairs]]
+        return c[_BOX_EDGES[0]], c[_BOX_EDGES[1]]
     raise ParameterError(f"obstacle_gap: no edges for a {type(ob).__name__}")
 
 
@@ -287,6 +293,53 @@ def obstacle_gap(a: Any, b: Any) -> float:
         return best
     raise ParameterError(f"obstacle_gap: expected spheres, rectangles or boxes, got {type(a).__name__} "
                          f"and {type(b).__name__}")
+
+
+#: Golden-section iterations of the cheap stages of :func:`gap_at_least` (then the exact 60).
+GAP_STAGES: tuple[int, ...] = (0, 10)
+#: Slack of the lower bounds of :func:`gap_at_least` against rounding [m] (the bounds are ~1e-3).
+GAP_SLACK = 1e-9
+
+
+def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
+    """``obstacle_gap(a, b) >= min_gap``, the same decision in every case, mostly without computing it.
+
+    Spheres: :func:`obstacle_gap` (one signed distance).  Two polytopes:
+
+    1. bounding spheres: the gap is at least ``|c_a - c_b| - R_a - R_b``;
+    2. the same golden-section search as :func:`obstacle_gap`, stopped after
+       ``k`` of its 60 iterations (:data:`GAP_STAGES`).  Its value ``U`` per edge is
+       what the full search has after ``k`` iterations, computed by the same code on
+       the same points; the search keeps the lower of its two interior values, so the
+       full result is never above ``U``: ``U < min_gap`` is a rejection, exactly.  The
+       distance along an edge of length ``L`` is ``L``-Lipschitz in ``t`` and convex
+       (a convex obstacle), so its minimiser lies in the bracket of width
+       ``golden**k`` and the full result is at least ``U - L golden**k``: above
+       ``min_gap`` (with :data:`GAP_SLACK` for rounding) it is an acceptance;
+    3. otherwise the exact :func:`obstacle_gap`.
+    """
+    from ..world.obstacles import Box, Rectangle, Sphere
+
+    if isinstance(a, Sphere) or isinstance(b, Sphere) or not (
+            isinstance(a, (Rectangle, Box)) and isinstance(b, (Rectangle, Box))):
+        return obstacle_gap(a, b) >= min_gap
+    centre = float(np.linalg.norm(a.center - b.center))
+    if centre - a.bounding_radius - b.bounding_radius >= min_gap + GAP_SLACK:
+        return True
+    edges = [(q, *_edges(p)) for p, q in ((a, b), (b, a))]
+    lengths = [np.linalg.norm(e1 - e0, axis=1) for _q, e0, e1 in edges]
+    for k in GAP_STAGES:
+        width = _GOLDEN_RATIO ** k * (1.0 + 1e-9)
+        upper, lower = math.inf, math.inf
+        for (q, e0, e1), L in zip(edges, lengths):
+            u = np.asarray(q.segment_distance(e0, e1, iterations=k), dtype=float)
+            upper = min(upper, float(np.min(u)))
+            lower = min(lower, float(np.min(u - L * width)))
+        if upper < min_gap:
+            return False  # the full search ends at or below upper
+        if lower - GAP_SLACK >= min_gap:
+            return True
+    return obstacle_gap(a, b) >= min_gap
 
 
 def _facing(psi: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
@@ -424,7 +477,7 @@ def _fits(ob: Any, placed: list[Any], keep_out: np.ndarray, tip0: np.ndarray, r:
         return False
     if float(ob.signed_distance(tip0)) < SENSOR_RANGE + GOAL_MARGIN:
         return False
-    return all(obstacle_gap(ob, other) >= min_gap for other in placed)
+    return all(gap_at_least(ob, other, min_gap) for other in placed)
 
 
 def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, body0: np.ndarray,
@@ -444,7 +497,7 @@ def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, bod
                 continue
             if float(ob.signed_distance(tip0)) < SENSOR_RANGE + GOAL_MARGIN:
                 continue
-            if any(obstacle_gap(ob, other) < spec.min_gap for other in obstacles):
+            if not all(gap_at_least(ob, other, spec.min_gap) for other in obstacles):
                 continue
             obstacles.append(ob)
             kinds.append(kind)
