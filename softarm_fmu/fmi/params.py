@@ -1,7 +1,7 @@
 """Parameter assignments by name, checked against an FMU's model description."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -11,7 +11,52 @@ from .names import parse_element_name
 if TYPE_CHECKING:  # pragma: no cover
     from .description import FMUFile
 
-__all__ = ["resolve_parameters"]
+__all__ = ["resolve_parameters", "assign_elements"]
+
+
+def assign_elements(ref: Any, idx: Sequence[int] | None, value: Any, cur: np.ndarray | None, what: str,
+                    error: Callable[[str], Exception]) -> np.ndarray:
+    """Whole-variable values of ``ref`` after ``ref[idx] = value``.
+
+    Parameters
+    ----------
+    ref : VariableRef
+        The variable (``size``, ``start``, ``flat_index``).
+    idx : tuple of int or None
+        1-based element index of a structured name, or ``None`` for the whole variable.
+    value : float or sequence of float
+        One value (an element, or broadcast to the whole variable) or one per element.
+    cur : ndarray or None
+        The values so far (``None``: the start values, NaN where there is none); updated in place.
+    what : str
+        How the messages name the assignment (``"plant parameter 'tau[2]'"``).
+    error : callable
+        The exception class (or factory) raised with the message.
+
+    Raises
+    ------
+    Exception
+        ``error(message)`` if the value is not a finite number or its count fits neither
+        one element nor the whole variable.
+    """
+    try:
+        vals = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise error(f"{what} = {value!r} is not a number") from None
+    if vals.size == 0 or not np.all(np.isfinite(vals)):
+        raise error(f"{what} = {value!r} is not a finite number")
+    if cur is None:
+        cur = ref.start.copy() if ref.start is not None else np.full(ref.size, np.nan)
+    k = ref.flat_index(idx)
+    if k is not None:
+        if vals.size != 1:
+            raise error(f"{what} is one element; got {vals.size} values")
+        cur[k] = vals[0]
+    elif vals.size in (1, ref.size):
+        cur[:] = vals
+    else:
+        raise error(f"{what} has {ref.size} elements; got {vals.size} values (give 1 or {ref.size})")
+    return cur
 
 
 def resolve_parameters(fmu: "FMUFile", params: Mapping[str, float | Sequence[float]]) -> dict[str, np.ndarray]:
@@ -50,28 +95,7 @@ def resolve_parameters(fmu: "FMUFile", params: Mapping[str, float | Sequence[flo
             )
         if ref.type != "Float64":
             raise ParameterError(f"plant parameter {key!r} is {ref.type}; only Float64 can be set")
-        try:
-            vals = np.asarray(value, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise ParameterError(f"plant parameter {key!r} = {value!r} is not a number") from None
-        if vals.size == 0 or not np.all(np.isfinite(vals)):
-            raise ParameterError(f"plant parameter {key!r} = {value!r} is not a finite number")
-        cur = arrays.get(base)
-        if cur is None:
-            cur = ref.start.copy() if ref.start is not None else np.full(ref.size, np.nan)
-        k = ref.flat_index(idx)
-        if k is not None:
-            if vals.size != 1:
-                raise ParameterError(f"{key!r} is one element; got {vals.size} values")
-            cur[k] = vals[0]
-        elif vals.size == 1:
-            cur[:] = vals[0]
-        elif vals.size == ref.size:
-            cur[:] = vals
-        else:
-            raise ParameterError(
-                f"{key!r} has {ref.size} elements; got {vals.size} values (give 1 or {ref.size})"
-            )
+        cur = assign_elements(ref, idx, value, arrays.get(base), f"plant parameter {key!r}", ParameterError)
         arrays[base] = cur
     for base, cur in arrays.items():
         if np.any(np.isnan(cur)):

@@ -55,6 +55,7 @@ from ..controller.core import PlantInfo
 from ..errors import FMUError, ParameterError, RunIncomplete, RunInterrupted, SoftArmError, VariableError
 from ..fmi import FMUFile, FMUInstance, load_fmu, parse_element_name
 from ..fmi.names import ERROR_STATUS, element_of
+from ..fmi.params import assign_elements
 from ..telemetry import Channel
 from .cosim import MAX_RECORD_BYTES, PLANT_PARAMETERS, RECORDED, ControllerLike, CosimResult, Recording, \
     run_steps
@@ -339,25 +340,8 @@ class _FMURun:
 
     def _value(self, ref: Any, key: str, value: Any, what: str, cur: np.ndarray | None = None) -> np.ndarray:
         """Whole-variable values of ``ref`` after the assignment ``key = value`` (onto ``cur``)."""
-        base, idx = parse_element_name(key)
-        try:
-            vals = np.asarray(value, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise SystemDefinitionError(f"{what} {self.name}.{key} = {value!r}: not a number") from None
-        if vals.size == 0 or not np.all(np.isfinite(vals)):
-            raise SystemDefinitionError(f"{what} {self.name}.{key} = {value!r}: not a finite number")
-        if cur is None:
-            cur = ref.start.copy() if ref.start is not None else np.full(ref.size, np.nan)
-        k = ref.flat_index(idx)
-        if k is not None:
-            if vals.size != 1:
-                raise SystemDefinitionError(f"{what} {self.name}.{key} is one element; got {vals.size} values")
-            cur[k] = vals[0]
-        elif vals.size in (1, ref.size):
-            cur[:] = vals
-        else:
-            raise SystemDefinitionError(f"{what} {self.name}.{key} has {ref.size} elements; got {vals.size} values")
-        return cur
+        _, idx = parse_element_name(key)
+        return assign_elements(ref, idx, value, cur, f"{what} {self.name}.{key}", SystemDefinitionError)
 
     def apply_parameters_and_starts(self) -> None:
         """Parameters, then start values (see the module docstring), before initialisation."""
