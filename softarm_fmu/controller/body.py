@@ -384,6 +384,19 @@ def null_space_correction(J: ArrayLike, s: ArrayLike, A: ArrayLike, e: ArrayLike
     return S * w
 
 
+def _newly_blocked(dq: Sequence[float], q_cmd: Sequence[float], qdot: Sequence[float], dt: float,
+                   lo: Sequence[float], hi: Sequence[float], blocked: int) -> int:
+    """Bit mask of the actuators not in ``blocked`` that ``q_cmd + (qdot + dq) dt`` pushes beyond ``[lo, hi]``."""
+    new = 0
+    for j in range(6):
+        if blocked >> j & 1:
+            continue
+        u = q_cmd[j] + (qdot[j] + dq[j]) * dt
+        if (dq[j] > 0.0 and u > hi[j]) or (dq[j] < 0.0 and u < lo[j]):
+            new |= 1 << j
+    return new
+
+
 def guarded_correction(J: ArrayLike, s: ArrayLike, A: ArrayLike, e: ArrayLike, q_cmd: Sequence[float],
                        qdot0: Sequence[float], dt: float, lo: Sequence[float], hi: Sequence[float],
                        mu2: float = MU2, passes: int = 3) -> tuple[NDArray[np.float64] | None, float, int]:
@@ -410,19 +423,11 @@ def guarded_correction(J: ArrayLike, s: ArrayLike, A: ArrayLike, e: ArrayLike, q
         dq = null_space_correction(J, sc, A, e, mu2)
         if dq is None:
             return None, 0.0, blocked
-        new = 0
-        for j in range(6):
-            if blocked >> j & 1:
-                continue
-            u = q_cmd[j] + (qdot0[j] + dq[j]) * dt
-            if (dq[j] > 0.0 and u > hi[j]) or (dq[j] < 0.0 and u < lo[j]):
-                new |= 1 << j
+        new = _newly_blocked(dq, q_cmd, qdot0, dt, lo, hi, blocked)
         if not new:
             break
         blocked |= new
-        for j in range(6):
-            if new >> j & 1:
-                sc[j] = 0.0
+        sc[[j for j in range(6) if new >> j & 1]] = 0.0
     assert dq is not None
     alpha = limit_scale(q_cmd, qdot0, dq, dt, lo, hi)
     return alpha * dq, alpha, blocked
@@ -506,17 +511,9 @@ def safety_correction(J: ArrayLike, s: ArrayLike, N: ArrayLike, deficit: ArrayLi
         M[np.diag_indices(3)] += mu2 * max(1e-300, float(np.trace(M)))
         d2 = B.T @ np.linalg.solve(M, -(Js @ d1))
         dq = sc * (d1 + d2)
-        new = 0
-        for j in range(6):
-            if blocked >> j & 1:
-                continue
-            u = q_cmd[j] + (qdot[j] + dq[j]) * dt
-            if (dq[j] > 0.0 and u > hi[j]) or (dq[j] < 0.0 and u < lo[j]):
-                new |= 1 << j
+        new = _newly_blocked(dq, q_cmd, qdot, dt, lo, hi, blocked)
         if not new:
             return dq, blocked
         blocked |= new
-        for j in range(6):
-            if new >> j & 1:
-                sc[j] = 0.0
+        sc[[j for j in range(6) if new >> j & 1]] = 0.0
     return None, blocked
