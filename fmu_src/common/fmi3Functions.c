@@ -230,49 +230,49 @@ static int check_array_call(cs_instance *in, const char *fn, const fmi3ValueRefe
 }
 
 #define GETTER(fname, T, ctype, getter, conv)                                                    \
-    {                                                                                            \
-        size_t i, k = 0;                                                                         \
-        BEGIN(fname);                                                                            \
-        if (nValueReferences == 0)                                                               \
-            return fmi3OK;                                                                       \
-        NONNULL(valueReferences, "valueReferences");                                             \
-        NONNULL(values, "values");                                                               \
-        if (!check_array_call(in, fn, valueReferences, nValueReferences, nValues, T))            \
-            return fmi3Error;                                                                    \
-        for (i = 0; i < nValueReferences; ++i) {                                                 \
-            const cs_var *v = cs_var_at_base(in->model, valueReferences[i]);                              \
-            unsigned e;                                                                          \
-            for (e = 0; e < v->size; ++e) {                                                      \
-                ctype x;                                                                         \
-                cs_status st = getter(in, fn, v->vr + e, &x);                                   \
-                if (st != CS_OK)                                                                \
-                    return (fmi3Status)st;                                                       \
-                values[k++] = conv;                                                              \
-            }                                                                                    \
-        }                                                                                        \
-        return fmi3OK;                                                                           \
+    {                                                                                              \
+        size_t i, k = 0;                                                                           \
+        BEGIN(fname);                                                                              \
+        if (nValueReferences == 0)                                                                 \
+            return fmi3OK;                                                                         \
+        NONNULL(valueReferences, "valueReferences");                                               \
+        NONNULL(values, "values");                                                                 \
+        if (!check_array_call(in, fn, valueReferences, nValueReferences, nValues, T))              \
+            return fmi3Error;                                                                      \
+        for (i = 0; i < nValueReferences; ++i) {                                                   \
+            const cs_var *v = cs_var_at_base(in->model, valueReferences[i]);                       \
+            unsigned e;                                                                            \
+            for (e = 0; e < v->size; ++e) {                                                        \
+                ctype x;                                                                           \
+                cs_status st = getter(in, fn, v->vr + e, &x);                                      \
+                if (st != CS_OK)                                                                   \
+                    return (fmi3Status)st;                                                         \
+                values[k++] = conv;                                                                \
+            }                                                                                      \
+        }                                                                                          \
+        return fmi3OK;                                                                             \
     }
 
 #define SETTER(fname, T, setter, conv)                                                           \
-    {                                                                                            \
-        size_t i, k = 0;                                                                         \
-        BEGIN(fname);                                                                            \
-        if (nValueReferences == 0)                                                               \
-            return fmi3OK;                                                                       \
-        NONNULL(valueReferences, "valueReferences");                                             \
-        NONNULL(values, "values");                                                               \
-        if (!check_array_call(in, fn, valueReferences, nValueReferences, nValues, T))            \
-            return fmi3Error;                                                                    \
-        for (i = 0; i < nValueReferences; ++i) {                                                 \
-            const cs_var *v = cs_var_at_base(in->model, valueReferences[i]);                              \
-            unsigned e;                                                                          \
-            for (e = 0; e < v->size; ++e, ++k) {                                                 \
-                cs_status st = setter(in, fn, v->vr + e, conv);                                 \
-                if (st != CS_OK)                                                                \
-                    return (fmi3Status)st;                                                       \
-            }                                                                                    \
-        }                                                                                        \
-        return fmi3OK;                                                                           \
+    {                                                                                              \
+        size_t i, k = 0;                                                                           \
+        BEGIN(fname);                                                                              \
+        if (nValueReferences == 0)                                                                 \
+            return fmi3OK;                                                                         \
+        NONNULL(valueReferences, "valueReferences");                                               \
+        NONNULL(values, "values");                                                                 \
+        if (!check_array_call(in, fn, valueReferences, nValueReferences, nValues, T))              \
+            return fmi3Error;                                                                      \
+        for (i = 0; i < nValueReferences; ++i) {                                                   \
+            const cs_var *v = cs_var_at_base(in->model, valueReferences[i]);                       \
+            unsigned e;                                                                            \
+            for (e = 0; e < v->size; ++e, ++k) {                                                   \
+                cs_status st = setter(in, fn, v->vr + e, conv);                                    \
+                if (st != CS_OK)                                                                   \
+                    return (fmi3Status)st;                                                         \
+            }                                                                                      \
+        }                                                                                          \
+        return fmi3OK;                                                                             \
     }
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
@@ -328,86 +328,37 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance)
     return unsupported(instance, "fmi3EnterEventMode");
 }
 
-fmi3Status fmi3GetFloat32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float32 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3GetFloat32");
-}
+/* The array getters and setters of the types the models have none of (FMI 3.0 signatures). */
+#define UNSUPPORTED_GET(T)                                                                         \
+    fmi3Status fmi3Get##T(fmi3Instance instance, const fmi3ValueReference valueReferences[],       \
+                          size_t nValueReferences, fmi3##T values[], size_t nValues)               \
+    {                                                                                              \
+        (void)valueReferences;                                                                     \
+        (void)nValueReferences;                                                                    \
+        (void)values;                                                                              \
+        (void)nValues;                                                                             \
+        return unsupported(instance, "fmi3Get" #T);                                                \
+    }
+#define UNSUPPORTED_SET(T)                                                                         \
+    fmi3Status fmi3Set##T(fmi3Instance instance, const fmi3ValueReference valueReferences[],       \
+                          size_t nValueReferences, const fmi3##T values[], size_t nValues)         \
+    {                                                                                              \
+        (void)valueReferences;                                                                     \
+        (void)nValueReferences;                                                                    \
+        (void)values;                                                                              \
+        (void)nValues;                                                                             \
+        return unsupported(instance, "fmi3Set" #T);                                                \
+    }
 
-fmi3Status fmi3GetInt8(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int8 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3GetInt8");
-}
-
-fmi3Status fmi3GetUInt8(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt8 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3GetUInt8");
-}
-
-fmi3Status fmi3GetInt16(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int16 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3GetInt16");
-}
-
-fmi3Status fmi3GetUInt16(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt16 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3GetUInt16");
-}
-
-fmi3Status fmi3GetUInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt32 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3GetUInt32");
-}
-
-fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int64 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3GetInt64");
-}
-
-fmi3Status fmi3GetUInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3GetUInt64");
-}
-
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3String values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3GetString");
-}
+UNSUPPORTED_GET(Float32)
+UNSUPPORTED_GET(Int8)
+UNSUPPORTED_GET(UInt8)
+UNSUPPORTED_GET(Int16)
+UNSUPPORTED_GET(UInt16)
+UNSUPPORTED_GET(UInt32)
+UNSUPPORTED_GET(Int64)
+UNSUPPORTED_GET(UInt64)
+UNSUPPORTED_GET(String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, size_t valueSizes[], fmi3Binary values[], size_t nValues)
 {
@@ -427,86 +378,15 @@ fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueRef
     return unsupported(instance, "fmi3GetClock");
 }
 
-fmi3Status fmi3SetFloat32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float32 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3SetFloat32");
-}
-
-fmi3Status fmi3SetInt8(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int8 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3SetInt8");
-}
-
-fmi3Status fmi3SetUInt8(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt8 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3SetUInt8");
-}
-
-fmi3Status fmi3SetInt16(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int16 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3SetInt16");
-}
-
-fmi3Status fmi3SetUInt16(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt16 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3SetUInt16");
-}
-
-fmi3Status fmi3SetUInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt32 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3SetUInt32");
-}
-
-fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int64 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3SetInt64");
-}
-
-fmi3Status fmi3SetUInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3SetUInt64");
-}
-
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3String values[], size_t nValues)
-{
-    (void)valueReferences;
-    (void)nValueReferences;
-    (void)values;
-    (void)nValues;
-    return unsupported(instance, "fmi3SetString");
-}
+UNSUPPORTED_SET(Float32)
+UNSUPPORTED_SET(Int8)
+UNSUPPORTED_SET(UInt8)
+UNSUPPORTED_SET(Int16)
+UNSUPPORTED_SET(UInt16)
+UNSUPPORTED_SET(UInt32)
+UNSUPPORTED_SET(Int64)
+UNSUPPORTED_SET(UInt64)
+UNSUPPORTED_SET(String)
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const size_t valueSizes[], const fmi3Binary values[], size_t nValues)
 {
