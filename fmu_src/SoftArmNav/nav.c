@@ -13,6 +13,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "body.h"
 #include "nav.h"
 
 typedef double vec3[3];
@@ -36,6 +37,10 @@ typedef double vec3[3];
 /* core.REACHED_SPEED_FRACTION / WINDUP_MARGIN */
 #define REACHED_SPEED_FRACTION 0.2
 #define WINDUP_MARGIN 0.1
+/* core.DISTAL / GOAL_CLEAR_M / GOAL_CLEAR_RAMP_M (body mode) */
+#define DISTAL 0.5
+#define GOAL_CLEAR_M 0.003
+#define GOAL_CLEAR_RAMP_M 0.005
 
 /* ---------------------------------------------------------------- geometry */
 
@@ -357,7 +362,7 @@ static void efp_force(const double r_o[3], double c_e, double r_l, double max_no
 /* ---------------------------------------------------------------- sensor */
 
 /* Obstacle.closest_point_xyz; returns inside */
-static int closest_point(const nav_obstacle *o, double x, double y, double z, double p[3])
+int nav_closest_point(const nav_obstacle *o, double x, double y, double z, double p[3])
 {
     if (o->kind == NAV_KIND_SPHERE) {
         double dx = x - o->c[0], dy = y - o->c[1], dz = z - o->c[2];
@@ -425,7 +430,7 @@ static int sense(const nav_config *cfg, double x, double y, double z, double r_o
         int inside;
         if (dx * dx + dy * dy + dz * dz >= o->reach * o->reach)
             continue;
-        inside = closest_point(o, x, y, z, p);
+        inside = nav_closest_point(o, x, y, z, p);
         rx = p[0] - x;
         ry = p[1] - y;
         rz = p[2] - z;
@@ -598,14 +603,196 @@ void nav_reset(const nav_config *cfg, nav_state *s)
         s->goal_time[j] = -1.0;
 }
 
-void nav_step(const nav_config *cfg, nav_state *s, const double q[6], const double xt[3],
-              const double J[18], double kappa)
+/* ---------------------------------------------------------------- body mode (core.py) */
+
+/* Controller._goal_in_front: weight in [0, 1] of the tip's field in the PD-stop zone. */
+static double goal_in_front(const nav_config *cfg, const double r_o[3], const double r_g[3])
+{
+    double gg = r_g[0] * r_g[0] + r_g[1] * r_g[1] + r_g[2] * r_g[2], rho, g_n, spare, w;
+    if (gg >= cfg->r_gl * cfg->r_gl)
+        return 1.0;
+    rho = sqrt(r_o[0] * r_o[0] + r_o[1] * r_o[1] + r_o[2] * r_o[2]);
+    if (rho == 0.0)
+        return 1.0;
+    g_n = (r_g[0] * r_o[0] + r_g[1] * r_o[1] + r_g[2] * r_o[2]) / rho;
+    g_n = g_n > 0.0 ? g_n : 0.0; /* max(0.0, g_n) */
+    spare = rho - g_n - cfg->r - GOAL_CLEAR_M;
+    if (spare <= 0.0)
+        return 1.0;
+    w = 1.0 - spare / GOAL_CLEAR_RAMP_M;
+    return w > 0.0 ? w : 0.0; /* max(0.0, w) */
+}
+
+/* Controller._distal_field: readings on the distal segment also act on xdot. */
+static void distal_field(const nav_config *cfg, const body_reading *rd, int n, double length, double xd[3],
+                         const double r_g[3])
 {
     const double dt = cfg->dt;
+    int i;
+    for (i = 0; i < n; ++i) {
+        double sig = length > 0 ? rd[i].s / length : 0.0, w;
+        if (sig < DISTAL || sig >= 1.0 - BODY_TIP_END)
+            continue;
+        w = (sig - DISTAL) / (1.0 - DISTAL);
+        if (cfg->field == NAV_FIELD_MFI) {
+            mfi_turn(rd[i].r_o, xd, r_g, w * cfg->c, cfg->r_l, dt, cfg->clearance_radius);
+        } else {
+            double Fa[3];
+            efp_force(rd[i].r_o, cfg->c_e, cfg->r_l, cfg->efp_cap, cfg->clearance_radius, Fa);
+            xd[0] += w * Fa[0] * dt;
+            xd[1] += w * Fa[1] * dt;
+            xd[2] += w * Fa[2] * dt;
+        }
+    }
+}
+
+static void mat36_vec(const double Ji[18], const double v[6], double out[3])
+{
+    int i, j;
+    for (i = 0; i < 3; ++i) {
+        double a = 0.0;
+        for (j = 0; j < 6; ++j)
+            a += Ji[6 * i + j] * v[j];
+        out[i] = a;
+    }
+}
+
+static void set_body(nav_state *s, const body_reading *b)
+{
+    s->has_body = 1;
+    memcpy(s->body_point, b->point, sizeof s->body_point);
+    s->body_s = b->s;
+}
+
+/* Controller._safety_step: body points closer than they may be take priority (in place on qdot). */
+static void safety_step(const nav_config *cfg, nav_state *s, const body_reading *const *jr, const double (*jac)[18],
+                        int nj, const double J[18], double qdot[6], const double q[6])
+{
+    double lead[6], Nrows[NAV_MAX_OBSTACLES * 6], deficits[NAV_MAX_OBSTACLES], dq[6], span[6];
+    int acting[NAV_MAX_OBSTACLES], na = 0, i, j;
+    for (j = 0; j < 6; ++j)
+        lead[j] = s->q_cmd[j] - q[j];
+    for (i = 0; i < nj; ++i) {
+        const body_reading *rd = jr[i];
+        double rho = rd->distance, n[3], a[6], d, al, aq, excess;
+        if (rho <= 0.0)
+            continue;
+        for (j = 0; j < 3; ++j)
+            n[j] = rd->r_o[j] / rho;
+        for (j = 0; j < 6; ++j)
+            a[j] = n[0] * jac[i][j] + n[1] * jac[i][6 + j] + n[2] * jac[i][12 + j];
+        d = (rd->inside ? -rho : rho) - cfg->r;
+        al = 0.0;
+        aq = 0.0;
+        for (j = 0; j < 6; ++j) {
+            al += a[j] * lead[j];
+            aq += a[j] * qdot[j];
+        }
+        d -= al > 0.0 ? al : 0.0; /* max(0.0, a @ lead) */
+        excess = aq - cfg->k_safe * (d - cfg->d_stop);
+        if (excess > 0.0) {
+            memcpy(&Nrows[6 * na], a, sizeof a);
+            deficits[na] = excess;
+            acting[na++] = i;
+        }
+    }
+    if (na == 0)
+        return;
+    for (j = 0; j < 6; ++j)
+        span[j] = cfg->q_max[j] - cfg->q_min[j];
+    if (!body_safety_correction(J, span, na, Nrows, deficits, s->q_cmd, qdot, cfg->dt, cfg->q_min, cfg->q_max, dq))
+        return;
+    s->safety_active = na;
+    set_body(s, jr[acting[0]]); /* acting first, then the far field's readings */
+    for (j = 0; j < 6; ++j)
+        qdot[j] = qdot[j] + dq[j];
+}
+
+/* Controller._body_step: the far-field null-space correction of qdot, then the safety layer. */
+static void body_step(const nav_config *cfg, nav_state *s, const body_reading *rd, int n, double length,
+                      const double *J_body, const double J[18], double qdot[6], const double r_g[3],
+                      const double q[6])
+{
+    const double dt = cfg->dt;
+    const body_reading *jr[NAV_MAX_OBSTACLES];
+    double jac[NAV_MAX_OBSTACLES][18], rows[BODY_MAX_ROWS * 6], errs[BODY_MAX_ROWS], qdot0[6];
+    double s_max = (1.0 - BODY_TIP_END) * length;
+    int nj = 0, nr = 0, first_used = -1, i, j;
+    s->has_body = 0;
+    s->body_alpha = 1.0;
+    s->safety_active = 0;
+    if (n == 0)
+        return;
+    memcpy(qdot0, qdot, sizeof qdot0);
+    for (i = 0; i < n; ++i) {
+        double *Ji = jac[nj], v[3], e[3];
+        if (rd[i].s >= s_max)
+            continue; /* the tip end: the tip's own sensor acts */
+        body_jacobian_at(J_body, NAV_N_BODY, length > 0 ? rd[i].s / length : 0.0, Ji);
+        jr[nj++] = &rd[i];
+        mat36_vec(Ji, qdot0, v);
+        if (cfg->field == NAV_FIELD_MFI) {
+            double v2[3];
+            memcpy(v2, v, sizeof v2);
+            mfi_turn(rd[i].r_o, v2, r_g, cfg->c, cfg->r_l, dt, cfg->clearance_radius);
+            for (j = 0; j < 3; ++j)
+                e[j] = v2[j] - v[j];
+        } else {
+            double Fa[3];
+            efp_force(rd[i].r_o, cfg->c_e, cfg->r_l, cfg->efp_cap, cfg->clearance_radius, Fa);
+            for (j = 0; j < 3; ++j)
+                e[j] = Fa[j] * dt;
+        }
+        if (e[0] == 0.0 && e[1] == 0.0 && e[2] == 0.0)
+            continue; /* not np.any(e) */
+        memcpy(&rows[6 * 3 * nr], Ji, sizeof(double) * 18);
+        memcpy(&errs[3 * nr], e, sizeof e);
+        if (first_used < 0)
+            first_used = i;
+        ++nr;
+    }
+    if (nr > 0) {
+        double span[6], delta[6], alpha;
+        for (j = 0; j < 6; ++j)
+            span[j] = cfg->q_max[j] - cfg->q_min[j];
+        if (body_guarded_correction(J, span, 3 * nr, rows, errs, s->q_cmd, qdot0, dt, cfg->t_lo, cfg->t_hi, delta,
+                                    &alpha)) {
+            s->body_alpha = alpha;
+            set_body(s, &rd[first_used]);
+            for (j = 0; j < 6; ++j)
+                qdot[j] = qdot0[j] + delta[j];
+        }
+    }
+    if (cfg->safety && nj > 0)
+        safety_step(cfg, s, jr, (const double(*)[18])jac, nj, J, qdot, q);
+}
+
+/* Controller._check_start: the start body's tube must be clear of every obstacle. */
+static int check_start(const nav_config *cfg, nav_state *s, const body_reading *rd, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        double d = rd[i].distance;
+        if (rd[i].inside || d < cfg->r) {
+            s->start_obstacle = rd[i].index;
+            s->start_s = rd[i].s;
+            s->start_clearance = rd[i].inside ? -(d + cfg->r) : d - cfg->r;
+            return NAV_START_TOUCH;
+        }
+    }
+    return NAV_STEP_OK;
+}
+
+int nav_step(const nav_config *cfg, nav_state *s, const double q[6], const double xt[3],
+             const double J[18], double kappa, double phi, double length, const double *J_body)
+{
+    const double dt = cfg->dt;
+    const int body = cfg->avoidance == NAV_AVOID_BODY;
     double *xd = s->xdot;
     const double *gp = cfg->goal_pos[s->goal_index];
     double r_g[3], F[3], qdot[6];
-    int j;
+    body_reading readings[NAV_MAX_OBSTACLES];
+    int nread = 0, j;
 
     /* (1) goal error, goal switching */
     r_g[0] = gp[0] - xt[0];
@@ -637,8 +824,27 @@ void nav_step(const nav_config *cfg, nav_state *s, const double q[6], const doub
     xd[1] += F[1] * dt;
     xd[2] += F[2] * dt;
     s->sensed = sense(cfg, xt[0], xt[1], xt[2], s->r_o);
+    if (body) {
+        nread = body_sense(cfg, q[0], q[1], kappa, phi, length, readings);
+        if (s->k == 0 && check_start(cfg, s, readings, nread) != NAV_STEP_OK)
+            return NAV_START_TOUCH;
+        distal_field(cfg, readings, nread, length, xd, r_g);
+    }
     if (!s->sensed) {
         s->r_o[0] = s->r_o[1] = s->r_o[2] = 0.0;
+    } else if (body) {
+        double w = goal_in_front(cfg, s->r_o, r_g);
+        if (w <= 0.0) {
+            /* the straight way to the goal keeps the tube clear of this obstacle */
+        } else if (cfg->field == NAV_FIELD_MFI) {
+            mfi_turn(s->r_o, xd, r_g, w < 1.0 ? w * cfg->c : cfg->c, cfg->r_l, dt, cfg->clearance_radius);
+        } else {
+            double Fa[3];
+            efp_force(s->r_o, cfg->c_e, cfg->r_l, cfg->efp_cap, cfg->clearance_radius, Fa);
+            xd[0] += w * Fa[0] * dt;
+            xd[1] += w * Fa[1] * dt;
+            xd[2] += w * Fa[2] * dt;
+        }
     } else if (cfg->field == NAV_FIELD_MFI) {
         mfi_turn(s->r_o, xd, r_g, cfg->c, cfg->r_l, dt, cfg->clearance_radius);
     } else {
@@ -649,8 +855,10 @@ void nav_step(const nav_config *cfg, nav_state *s, const double q[6], const doub
         xd[2] += Fa[2] * dt;
     }
 
-    /* (4) redundancy resolution */
+    /* (4) redundancy resolution (body mode: 4b, the body's corrections) */
     resolve(J, cfg->s2, xd, s->z, cfg->lambda, qdot);
+    if (body)
+        body_step(cfg, s, readings, nread, length, J_body, J, qdot, r_g, q);
     memcpy(s->qdot, qdot, sizeof qdot);
 
     /* (5) null-space targets and z (eq. 18) */
@@ -664,4 +872,5 @@ void nav_step(const nav_config *cfg, nav_state *s, const double q[6], const doub
         s->q_cmd[j] = v < cfg->c_lo[j] ? cfg->c_lo[j] : (v > cfg->c_hi[j] ? cfg->c_hi[j] : v);
     }
     s->k += 1;
+    return NAV_STEP_OK;
 }

@@ -1,11 +1,15 @@
 /*
- * nav.h - the navigation controller of docs/model.md (tip avoidance mode), no FMI.
+ * nav.h - the navigation controller of docs/model.md (tip or whole-body avoidance), no FMI.
  *
  * A C transcription of softarm_fmu/controller (core.Controller.step with
  * navigation, avoidance, redundancy and sensor), written so that every
  * floating-point operation happens in the same order as in the Python code:
  * the FMU and the Python controller give bit-identical set-points
- * (tests/test_nav_fmu.py).  No global mutable state: a nav_config (the
+ * (tests/test_nav_fmu.py).  Body mode (docs/body_avoidance.md, body.h) adds the
+ * backbone sensor, the null-space correction and the safety layer; its numpy
+ * linear algebra is replaced by small deterministic C routines, so it agrees
+ * with Python to rounding (tests/test_nav_fmu_body.py).
+ * No global mutable state: a nav_config (the
  * parameters, checked once) and a nav_state (the controller's memory) per
  * instance.
  */
@@ -33,6 +37,9 @@ typedef struct {
     double r_ref[3]; /* normalised */
     double clearance_radius;
     int field;       /* NAV_FIELD_MFI or NAV_FIELD_EFP */
+    int avoidance;   /* NAV_AVOID_TIP or NAV_AVOID_BODY */
+    int safety;      /* body mode: the safety layer on */
+    double d_stop, k_safe; /* body mode: the safety layer's approach limit k_safe (d - d_stop) */
     double q0[6];
     int n_goals;
     double goal_pos[NAV_MAX_GOALS][3], goal_tol[NAV_MAX_GOALS];
@@ -50,15 +57,32 @@ typedef struct {
     int goal_index, done;
     long k; /* steps since the start */
     double goal_time[NAV_MAX_GOALS];
+    /* body mode: the nearest body reading that acted in the last step (has_body 0: none) */
+    int has_body;
+    double body_point[3], body_s;
+    int safety_active;  /* constraints the safety layer corrected in the last step */
+    double body_alpha;  /* the far-field correction's limit scale of the last step (1: none needed) */
+    /* nav_step's NAV_START_TOUCH: the reading that touches (obstacle row, arc length, clearance) */
+    int start_obstacle;
+    double start_s, start_clearance;
 } nav_state;
+
+/* nav_step results */
+#define NAV_STEP_OK 0
+#define NAV_START_TOUCH 1 /* body mode, first step: the start body touches an obstacle */
 
 /* Derived values of cfg (after its fields are filled and checked). */
 void nav_prepare(nav_config *cfg);
 /* The start of a run: q_cmd = q0, xdot = z = 0, first goal (Controller.reset). */
 void nav_reset(const nav_config *cfg, nav_state *s);
 /* One control period (Controller.step) from the measured q, x_tip, J
- * (row-major 3x6) and kappa; the new set-points are in s->q_cmd. */
-void nav_step(const nav_config *cfg, nav_state *s, const double q[6], const double x_tip[3],
-              const double J[18], double kappa);
+ * (row-major 3x6) and kappa, and in body mode phi, length and J_body
+ * (NAV_N_BODY x 3 x 6, row-major; ignored in tip mode); the new set-points are in
+ * s->q_cmd.  NAV_STEP_OK, or NAV_START_TOUCH (Controller._check_start: the step is
+ * abandoned, s->start_* name the reading). */
+int nav_step(const nav_config *cfg, nav_state *s, const double q[6], const double x_tip[3],
+             const double J[18], double kappa, double phi, double length, const double *J_body);
+/* Obstacle.closest_point_xyz: the closest point p of o to (x, y, z); returns inside. */
+int nav_closest_point(const nav_obstacle *o, double x, double y, double z, double p[3]);
 
 #endif /* SOFTARMNAV_NAV_H */

@@ -1,6 +1,7 @@
 /*
  * nav_fmu.c - SoftArmNav's CS_MODEL (see nav_fmu.h): variable table, start
- * values, set-time checks, parameter checks when initialisation ends, the step.
+ * values, set-time checks, parameter checks when initialisation ends, the step
+ * (body mode: a start body touching an obstacle is an error of the first doStep).
  *
  * Parameters are checked twice: at set time (finite values, by cs_fmu.c;
  * counts within the capacity; codes known) and, all together, when
@@ -32,6 +33,9 @@ static void outputs_from_state(cs_instance *in)
     }
     for (j = 0; j < NAV_MAX_GOALS; ++j)
         in->f64[NAV_VR_goal_time + j] = st->goal_time[j];
+    for (j = 0; j < 3; ++j)
+        in->f64[NAV_VR_body_point + j] = st->has_body ? st->body_point[j] : NAN;
+    in->f64[NAV_VR_body_s] = st->has_body ? st->body_s : NAN;
     in->i32[NAV_VR_goal_index - NAV_VR_INT32_0] = st->goal_index;
     in->b[NAV_VR_done - NAV_VR_BOOLEAN0] = st->done;
     in->b[NAV_VR_sensed - NAV_VR_BOOLEAN0] = st->sensed;
@@ -72,6 +76,10 @@ static cs_status check_int32(cs_instance *in, const char *fn, const cs_var *var,
         return cs_fail(in, "%s: %s = %d is not an obstacle kind (0 none, 1 sphere, 2 rectangle, 3 box)", fn, nm, v);
     if (vr == NAV_VR_field && v != NAV_FIELD_MFI && v != NAV_FIELD_EFP)
         return cs_fail(in, "%s: field = %d is not an avoidance field (0 MFI, 1 EFP)", fn, v);
+    if (vr == NAV_VR_avoidance && v != NAV_AVOID_TIP && v != NAV_AVOID_BODY)
+        return cs_fail(in, "%s: avoidance = %d is not an avoidance mode (0 tip, 1 body)", fn, v);
+    if (vr == NAV_VR_safety && v != 0 && v != 1)
+        return cs_fail(in, "%s: safety = %d must be 0 (safety layer off) or 1 (on)", fn, v);
     return CS_OK;
 }
 
@@ -111,6 +119,10 @@ static cs_status load_config(cs_instance *in, const char *fn)
                         in->f64[NAV_VR_r_ref], in->f64[NAV_VR_r_ref + 1], in->f64[NAV_VR_r_ref + 2], n);
     if (!(P(clearance_radius) >= 0 && P(clearance_radius) < P(r_l)))
         return cs_fail(in, "%s: clearance_radius = %g must be in [0, r_l = %g)", fn, P(clearance_radius), P(r_l));
+    if (!(P(d_stop) >= 0))
+        return cs_fail(in, "%s: d_stop = %g must be >= 0 (the safety layer's stop clearance, m)", fn, P(d_stop));
+    if (!(P(k_safe) > 0))
+        return cs_fail(in, "%s: k_safe = %g must be > 0 (the safety layer's approach gain, 1/s)", fn, P(k_safe));
 
     memset(c, 0, sizeof *c);
     c->r = P(r); c->E = P(E); c->p0 = P(p0); c->l0 = P(l0);
@@ -126,6 +138,10 @@ static cs_status load_config(cs_instance *in, const char *fn)
         c->r_ref[j] = in->f64[NAV_VR_r_ref + j];
     c->clearance_radius = P(clearance_radius);
     c->field = PI32(field);
+    c->avoidance = PI32(avoidance);
+    c->safety = PI32(safety);
+    c->d_stop = P(d_stop);
+    c->k_safe = P(k_safe);
 
     c->n_goals = PI32(n_goals);
     for (k = 0; k < c->n_goals; ++k) {
@@ -214,8 +230,18 @@ static cs_status do_step(cs_instance *in, const char *fn, double t, double h)
     if (!(fabs(h - dt) <= 1e-9 * dt))
         return cs_fail(in, "%s: communicationStepSize = %.17g differs from the control period dt = %.17g: "
                        "SoftArmNav computes one control period per step (set dt, or step by dt)", fn, h, dt);
-    nav_step(&d->cfg, &d->st, &in->f64[NAV_VR_q], &in->f64[NAV_VR_x_tip], &in->f64[NAV_VR_J],
-             in->f64[NAV_VR_kappa]);
+    if (nav_step(&d->cfg, &d->st, &in->f64[NAV_VR_q], &in->f64[NAV_VR_x_tip], &in->f64[NAV_VR_J],
+                 in->f64[NAV_VR_kappa], in->f64[NAV_VR_phi], in->f64[NAV_VR_length], &in->f64[NAV_VR_J_body])
+        != NAV_STEP_OK) {
+        static const char *const kinds[] = {"none", "sphere", "rectangle", "box"};
+        const nav_state *st = &d->st;
+        const nav_obstacle *o = &d->cfg.obs[st->start_obstacle];
+        return cs_fail(in, "%s: the start body touches obstacle %d (obs_kind[%d] = %d, a %s centred at "
+                       "(%.4g, %.4g, %.4g)): the arm's tube (radius %g m) is %.4g m from it at arc length %.4g m "
+                       "(avoidance = 1, body mode, needs a start clear of every obstacle)", fn,
+                       st->start_obstacle, st->start_obstacle + 1, o->kind, kinds[o->kind], o->c[0], o->c[1],
+                       o->c[2], d->cfg.r, st->start_clearance, st->start_s);
+    }
     outputs_from_state(in);
     return CS_OK;
 }

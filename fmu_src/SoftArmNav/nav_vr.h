@@ -2,12 +2,12 @@
 #ifndef SOFTARMNAV_VR_H
 #define SOFTARMNAV_VR_H
 
-#define NAV_N_FLOAT64 330  /* Float64 storage, index = value reference (0 = time) */
-#define NAV_VR_INT32_0 330
-#define NAV_N_INT32 20  /* Int32 storage, index = vr - NAV_VR_INT32_0 */
-#define NAV_VR_BOOLEAN0 350
+#define NAV_N_FLOAT64 536  /* Float64 storage, index = value reference (0 = time) */
+#define NAV_VR_INT32_0 536
+#define NAV_N_INT32 22  /* Int32 storage, index = vr - NAV_VR_INT32_0 */
+#define NAV_VR_BOOLEAN0 558
 #define NAV_N_BOOLEAN 2  /* Boolean storage, index = vr - NAV_VR_BOOLEAN0 */
-#define NAV_N_VARIABLES 46  /* without time */
+#define NAV_N_VARIABLES 55  /* without time */
 #define NAV_MAX_GOALS 8
 #define NAV_MAX_OBSTACLES 16
 #define NAV_KIND_NONE 0
@@ -16,6 +16,9 @@
 #define NAV_KIND_BOX 3
 #define NAV_FIELD_MFI 0
 #define NAV_FIELD_EFP 1
+#define NAV_AVOID_TIP 0
+#define NAV_AVOID_BODY 1
+#define NAV_N_BODY 11
 #define NAV_VR_time 0
 #define NAV_VR_r 1
 #define NAV_SIZE_r 1
@@ -63,51 +66,69 @@
 #define NAV_SIZE_r_ref 3
 #define NAV_VR_clearance_radius 35
 #define NAV_SIZE_clearance_radius 1
-#define NAV_VR_field 330
+#define NAV_VR_field 536
 #define NAV_SIZE_field 1
-#define NAV_VR_q0 36
+#define NAV_VR_avoidance 537
+#define NAV_SIZE_avoidance 1
+#define NAV_VR_safety 538
+#define NAV_SIZE_safety 1
+#define NAV_VR_d_stop 36
+#define NAV_SIZE_d_stop 1
+#define NAV_VR_k_safe 37
+#define NAV_SIZE_k_safe 1
+#define NAV_VR_q0 38
 #define NAV_SIZE_q0 6
-#define NAV_VR_n_goals 331
+#define NAV_VR_n_goals 539
 #define NAV_SIZE_n_goals 1
-#define NAV_VR_goal_pos 42
+#define NAV_VR_goal_pos 44
 #define NAV_SIZE_goal_pos 24
-#define NAV_VR_goal_tol 66
+#define NAV_VR_goal_tol 68
 #define NAV_SIZE_goal_tol 8
-#define NAV_VR_n_obstacles 332
+#define NAV_VR_n_obstacles 540
 #define NAV_SIZE_n_obstacles 1
-#define NAV_VR_obs_kind 333
+#define NAV_VR_obs_kind 541
 #define NAV_SIZE_obs_kind 16
-#define NAV_VR_obs_center 74
+#define NAV_VR_obs_center 76
 #define NAV_SIZE_obs_center 48
-#define NAV_VR_obs_radius 122
+#define NAV_VR_obs_radius 124
 #define NAV_SIZE_obs_radius 16
-#define NAV_VR_obs_u 138
+#define NAV_VR_obs_u 140
 #define NAV_SIZE_obs_u 48
-#define NAV_VR_obs_v 186
+#define NAV_VR_obs_v 188
 #define NAV_SIZE_obs_v 48
-#define NAV_VR_obs_size 234
+#define NAV_VR_obs_size 236
 #define NAV_SIZE_obs_size 48
-#define NAV_VR_q 282
+#define NAV_VR_q 284
 #define NAV_SIZE_q 6
-#define NAV_VR_x_tip 288
+#define NAV_VR_x_tip 290
 #define NAV_SIZE_x_tip 3
-#define NAV_VR_J 291
+#define NAV_VR_J 293
 #define NAV_SIZE_J 18
-#define NAV_VR_kappa 309
+#define NAV_VR_kappa 311
 #define NAV_SIZE_kappa 1
-#define NAV_VR_q_cmd 310
+#define NAV_VR_phi 312
+#define NAV_SIZE_phi 1
+#define NAV_VR_length 313
+#define NAV_SIZE_length 1
+#define NAV_VR_J_body 314
+#define NAV_SIZE_J_body 198
+#define NAV_VR_q_cmd 512
 #define NAV_SIZE_q_cmd 6
-#define NAV_VR_xdot 316
+#define NAV_VR_xdot 518
 #define NAV_SIZE_xdot 3
-#define NAV_VR_r_o 319
+#define NAV_VR_r_o 521
 #define NAV_SIZE_r_o 3
-#define NAV_VR_goal_time 322
+#define NAV_VR_goal_time 524
 #define NAV_SIZE_goal_time 8
-#define NAV_VR_goal_index 349
+#define NAV_VR_body_point 532
+#define NAV_SIZE_body_point 3
+#define NAV_VR_body_s 535
+#define NAV_SIZE_body_s 1
+#define NAV_VR_goal_index 557
 #define NAV_SIZE_goal_index 1
-#define NAV_VR_done 350
+#define NAV_VR_done 558
 #define NAV_SIZE_done 1
-#define NAV_VR_sensed 351
+#define NAV_VR_sensed 559
 #define NAV_SIZE_sensed 1
 
 /* Start values of the Float64 storage, indexed by value reference (0 where calculated) */
@@ -118,31 +139,23 @@
     50.0, 1.5, 0.025, 0.05, 0.04, 6.0, \
     4.5, 1.0, 1.8, 1.0, 2e-05, 0.02, \
     0.0, 5.0, 1.0, 0.0, 0.0, 0.015, \
-    0.0, 0.0, 0.5, 0.5, 0.5, 120000.0, \
-    0.15, 0.0, 0.12, 0.0, 0.0, 0.0, \
+    0.004, 2.0, 0.0, 0.0, 0.5, 0.5, \
+    0.5, 120000.0, 0.15, 0.0, 0.12, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
-    0.002, 0.002, 0.002, 0.002, 0.002, 0.002, \
-    0.002, 0.002, 0.0, 0.0, 0.0, 0.0, \
-    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
-    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
-    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
-    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.002, 0.002, 0.002, 0.002, \
+    0.002, 0.002, 0.002, 0.002, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
-    1.0, 0.0, 0.0, 1.0, 0.0, 0.0, \
-    1.0, 0.0, 0.0, 1.0, 0.0, 0.0, \
-    1.0, 0.0, 0.0, 1.0, 0.0, 0.0, \
-    1.0, 0.0, 0.0, 1.0, 0.0, 0.0, \
-    1.0, 0.0, 0.0, 1.0, 0.0, 0.0, \
-    1.0, 0.0, 0.0, 1.0, 0.0, 0.0, \
-    1.0, 0.0, 0.0, 1.0, 0.0, 0.0, \
-    1.0, 0.0, 0.0, 1.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 1.0, 0.0, 0.0, 1.0, \
     0.0, 0.0, 1.0, 0.0, 0.0, 1.0, \
     0.0, 0.0, 1.0, 0.0, 0.0, 1.0, \
@@ -151,6 +164,28 @@
     0.0, 0.0, 1.0, 0.0, 0.0, 1.0, \
     0.0, 0.0, 1.0, 0.0, 0.0, 1.0, \
     0.0, 0.0, 1.0, 0.0, 0.0, 1.0, \
+    0.0, 0.0, 0.0, 0.0, 1.0, 0.0, \
+    0.0, 1.0, 0.0, 0.0, 1.0, 0.0, \
+    0.0, 1.0, 0.0, 0.0, 1.0, 0.0, \
+    0.0, 1.0, 0.0, 0.0, 1.0, 0.0, \
+    0.0, 1.0, 0.0, 0.0, 1.0, 0.0, \
+    0.0, 1.0, 0.0, 0.0, 1.0, 0.0, \
+    0.0, 1.0, 0.0, 0.0, 1.0, 0.0, \
+    0.0, 1.0, 0.0, 0.0, 1.0, 0.0, \
+    0.0, 1.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.5, 0.5, \
+    0.5, 120000.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.09, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
@@ -159,7 +194,6 @@
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
-    0.0, 0.0, 0.5, 0.5, 0.5, 120000.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
@@ -167,13 +201,35 @@
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, \
 }
 /* Start values of the Int32 storage, indexed by vr - NAV_VR_INT32_0 */
 #define NAV_START_INT32 { \
-    0, 1, 0, 0, 0, 0, \
+    0, 0, 1, 1, 0, 0, \
     0, 0, 0, 0, 0, 0, \
     0, 0, 0, 0, 0, 0, \
-    0, 0, \
+    0, 0, 0, 0, \
 }
 
 /* X(cident, "name", vr, size, rows, cols, TYPE, CAUSALITY, VARIABILITY); rows = cols = 0: scalar,
@@ -202,28 +258,37 @@
     X(f_max, "f_max", 31, 1, 0, 0, FLOAT64, PARAMETER, FIXED) \
     X(r_ref, "r_ref", 32, 3, 3, 0, FLOAT64, PARAMETER, FIXED) \
     X(clearance_radius, "clearance_radius", 35, 1, 0, 0, FLOAT64, PARAMETER, FIXED) \
-    X(field, "field", 330, 1, 0, 0, INT32, PARAMETER, FIXED) \
-    X(q0, "q0", 36, 6, 6, 0, FLOAT64, PARAMETER, FIXED) \
-    X(n_goals, "n_goals", 331, 1, 0, 0, INT32, PARAMETER, FIXED) \
-    X(goal_pos, "goal_pos", 42, 24, 8, 3, FLOAT64, PARAMETER, FIXED) \
-    X(goal_tol, "goal_tol", 66, 8, 8, 0, FLOAT64, PARAMETER, FIXED) \
-    X(n_obstacles, "n_obstacles", 332, 1, 0, 0, INT32, PARAMETER, FIXED) \
-    X(obs_kind, "obs_kind", 333, 16, 16, 0, INT32, PARAMETER, FIXED) \
-    X(obs_center, "obs_center", 74, 48, 16, 3, FLOAT64, PARAMETER, FIXED) \
-    X(obs_radius, "obs_radius", 122, 16, 16, 0, FLOAT64, PARAMETER, FIXED) \
-    X(obs_u, "obs_u", 138, 48, 16, 3, FLOAT64, PARAMETER, FIXED) \
-    X(obs_v, "obs_v", 186, 48, 16, 3, FLOAT64, PARAMETER, FIXED) \
-    X(obs_size, "obs_size", 234, 48, 16, 3, FLOAT64, PARAMETER, FIXED) \
-    X(q, "q", 282, 6, 6, 0, FLOAT64, INPUT, CONTINUOUS) \
-    X(x_tip, "x_tip", 288, 3, 3, 0, FLOAT64, INPUT, CONTINUOUS) \
-    X(J, "J", 291, 18, 3, 6, FLOAT64, INPUT, CONTINUOUS) \
-    X(kappa, "kappa", 309, 1, 0, 0, FLOAT64, INPUT, CONTINUOUS) \
-    X(q_cmd, "q_cmd", 310, 6, 6, 0, FLOAT64, OUTPUT, DISCRETE) \
-    X(xdot, "xdot", 316, 3, 3, 0, FLOAT64, OUTPUT, DISCRETE) \
-    X(r_o, "r_o", 319, 3, 3, 0, FLOAT64, OUTPUT, DISCRETE) \
-    X(goal_time, "goal_time", 322, 8, 8, 0, FLOAT64, OUTPUT, DISCRETE) \
-    X(goal_index, "goal_index", 349, 1, 0, 0, INT32, OUTPUT, DISCRETE) \
-    X(done, "done", 350, 1, 0, 0, BOOLEAN, OUTPUT, DISCRETE) \
-    X(sensed, "sensed", 351, 1, 0, 0, BOOLEAN, OUTPUT, DISCRETE)
+    X(field, "field", 536, 1, 0, 0, INT32, PARAMETER, FIXED) \
+    X(avoidance, "avoidance", 537, 1, 0, 0, INT32, PARAMETER, FIXED) \
+    X(safety, "safety", 538, 1, 0, 0, INT32, PARAMETER, FIXED) \
+    X(d_stop, "d_stop", 36, 1, 0, 0, FLOAT64, PARAMETER, FIXED) \
+    X(k_safe, "k_safe", 37, 1, 0, 0, FLOAT64, PARAMETER, FIXED) \
+    X(q0, "q0", 38, 6, 6, 0, FLOAT64, PARAMETER, FIXED) \
+    X(n_goals, "n_goals", 539, 1, 0, 0, INT32, PARAMETER, FIXED) \
+    X(goal_pos, "goal_pos", 44, 24, 8, 3, FLOAT64, PARAMETER, FIXED) \
+    X(goal_tol, "goal_tol", 68, 8, 8, 0, FLOAT64, PARAMETER, FIXED) \
+    X(n_obstacles, "n_obstacles", 540, 1, 0, 0, INT32, PARAMETER, FIXED) \
+    X(obs_kind, "obs_kind", 541, 16, 16, 0, INT32, PARAMETER, FIXED) \
+    X(obs_center, "obs_center", 76, 48, 16, 3, FLOAT64, PARAMETER, FIXED) \
+    X(obs_radius, "obs_radius", 124, 16, 16, 0, FLOAT64, PARAMETER, FIXED) \
+    X(obs_u, "obs_u", 140, 48, 16, 3, FLOAT64, PARAMETER, FIXED) \
+    X(obs_v, "obs_v", 188, 48, 16, 3, FLOAT64, PARAMETER, FIXED) \
+    X(obs_size, "obs_size", 236, 48, 16, 3, FLOAT64, PARAMETER, FIXED) \
+    X(q, "q", 284, 6, 6, 0, FLOAT64, INPUT, CONTINUOUS) \
+    X(x_tip, "x_tip", 290, 3, 3, 0, FLOAT64, INPUT, CONTINUOUS) \
+    X(J, "J", 293, 18, 3, 6, FLOAT64, INPUT, CONTINUOUS) \
+    X(kappa, "kappa", 311, 1, 0, 0, FLOAT64, INPUT, CONTINUOUS) \
+    X(phi, "phi", 312, 1, 0, 0, FLOAT64, INPUT, CONTINUOUS) \
+    X(length, "length", 313, 1, 0, 0, FLOAT64, INPUT, CONTINUOUS) \
+    X(J_body, "J_body", 314, 198, 11, 3, FLOAT64, INPUT, CONTINUOUS) \
+    X(q_cmd, "q_cmd", 512, 6, 6, 0, FLOAT64, OUTPUT, DISCRETE) \
+    X(xdot, "xdot", 518, 3, 3, 0, FLOAT64, OUTPUT, DISCRETE) \
+    X(r_o, "r_o", 521, 3, 3, 0, FLOAT64, OUTPUT, DISCRETE) \
+    X(goal_time, "goal_time", 524, 8, 8, 0, FLOAT64, OUTPUT, DISCRETE) \
+    X(body_point, "body_point", 532, 3, 3, 0, FLOAT64, OUTPUT, DISCRETE) \
+    X(body_s, "body_s", 535, 1, 0, 0, FLOAT64, OUTPUT, DISCRETE) \
+    X(goal_index, "goal_index", 557, 1, 0, 0, INT32, OUTPUT, DISCRETE) \
+    X(done, "done", 558, 1, 0, 0, BOOLEAN, OUTPUT, DISCRETE) \
+    X(sensed, "sensed", 559, 1, 0, 0, BOOLEAN, OUTPUT, DISCRETE)
 
 #endif /* SOFTARMNAV_VR_H */

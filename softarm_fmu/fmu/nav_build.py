@@ -36,8 +36,8 @@ MODEL = nv.MODEL_IDENTIFIER
 #: Generated header, relative to the source folder.
 HEADER = "nav_vr.h"
 MODEL_DESCRIPTION = (
-    "Navigation controller of the soft arm (tip avoidance): geometric and speed control, PD stop, "
-    "MFI or EFP avoidance, null-space targets, goal switching; one control period per doStep"
+    "Navigation controller of the soft arm (tip or whole-body avoidance): geometric and speed control, "
+    "PD stop, MFI or EFP avoidance, null-space targets, goal switching; one control period per doStep"
 )
 #: Units besides the plant's (SI base exponents).
 UNIT_BASE: dict[str, dict[str, int]] = {**md.UNIT_BASE, "1/s": {"s": -1}, "1/s2": {"s": -2},
@@ -59,7 +59,9 @@ NAV = cs_build.CSModel(
     fixed_step=nv.GAIN_DEFAULTS["dt"],
     extra_defines=(f"#define NAV_MAX_GOALS {nv.MAX_GOALS}", f"#define NAV_MAX_OBSTACLES {nv.MAX_OBSTACLES}",
                    *(f"#define NAV_KIND_{k.upper()} {c}" for k, c in nv.OBSTACLE_KINDS.items()),
-                   *(f"#define NAV_FIELD_{k.upper()} {c}" for k, c in nv.FIELDS.items())),
+                   *(f"#define NAV_FIELD_{k.upper()} {c}" for k, c in nv.FIELDS.items()),
+                   *(f"#define NAV_AVOID_{k.upper()} {c}" for k, c in nv.AVOIDANCE.items()),
+                   f"#define NAV_N_BODY {nv.N_BODY}"),
     initial_knowns=_initial_knowns, modules=(sys.modules[__name__],),
 )
 

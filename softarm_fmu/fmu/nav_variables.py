@@ -1,7 +1,7 @@
 """The SoftArmNav controller FMU's variables, declared once.
 
-``SoftArmNav`` is the navigation controller of :mod:`softarm_fmu.controller` (tip
-avoidance mode) as a Co-Simulation FMU (FMI 2.0 and 3.0, C sources in
+``SoftArmNav`` is the navigation controller of :mod:`softarm_fmu.controller` (tip or
+whole-body avoidance, parameter ``avoidance``) as a Co-Simulation FMU (FMI 2.0 and 3.0, C sources in
 ``fmu_src/SoftArmNav``).  This table is its single source of truth, as
 :mod:`softarm_fmu.variables` is the plant's: both ``modelDescription.xml`` files and the
 C value references ``fmu_src/SoftArmNav/nav_vr.h`` are generated from it
@@ -18,6 +18,9 @@ lives at ``vr + k``.  FMI 2.0 declares one scalar per element (``goal_pos[2,3]``
 Capacity: :data:`MAX_GOALS` goals and :data:`MAX_OBSTACLES` obstacles (the parameter
 arrays have that many rows; ``n_goals`` / ``n_obstacles`` say how many are used).
 Obstacle kinds (``obs_kind``): :data:`OBSTACLE_KINDS`.  Goal indices are 0-based.
+Avoidance modes (``avoidance``): :data:`AVOIDANCE`; body mode reads the plant outputs
+``phi``, ``length`` and ``J_body`` (:data:`BODY_INPUTS`, ``J_body`` of the plant's shape
+``(N_BODY, 3, 6)``), tip mode ignores them.
 """
 from __future__ import annotations
 
@@ -25,7 +28,7 @@ from typing import Sequence
 
 from . import cs_layout
 from .cs_layout import layout
-from ..variables import Q_MAX_DEFAULT, Q_MIN_DEFAULT, Q_START_DEFAULT, Q_UNITS, TABLE1, Variable
+from ..variables import N_BODY, Q_MAX_DEFAULT, Q_MIN_DEFAULT, Q_START_DEFAULT, Q_UNITS, TABLE1, Variable
 
 #: ``modelIdentifier`` / ``modelName`` of the controller FMU.
 MODEL_IDENTIFIER = "SoftArmNav"
@@ -36,6 +39,14 @@ MAX_OBSTACLES = 16
 OBSTACLE_KINDS: dict[str, int] = {"none": 0, "sphere": 1, "rectangle": 2, "box": 3}
 #: ``field`` codes: the avoidance field.
 FIELDS: dict[str, int] = {"mfi": 0, "efp": 1}
+#: ``avoidance`` codes: the paper's (tip only, the default) and the whole body
+#: (docs/body_avoidance.md).
+AVOIDANCE: dict[str, int] = {"tip": 0, "body": 1}
+#: Plant outputs body mode reads besides the tip mode's (inputs of the same names).
+BODY_INPUTS: tuple[str, ...] = ("phi", "length", "J_body")
+#: Body-mode defaults: :mod:`softarm_fmu.controller.body` ``D_STOP`` [m] and ``K_SAFE`` [1/s]
+#: (a test checks they agree).
+BODY_DEFAULTS: dict[str, float] = {"d_stop": 0.004, "k_safe": 2.0}
 
 #: Gain defaults: :class:`softarm_fmu.controller.gains.Gains` (a test checks they agree).
 GAIN_DEFAULTS: dict[str, float] = {
@@ -92,6 +103,7 @@ def _b(name: str, description: str) -> Variable:
 
 
 _J_UNITS = tuple(u for _ in range(3) for u in ("1", "1", "m/N", "m/N", "m/N", "m/Pa"))
+_J_BODY_UNITS = _J_UNITS * N_BODY
 _P = ("parameter", "fixed")
 
 _DECLARED: tuple[Variable, ...] = (
@@ -109,6 +121,14 @@ _DECLARED: tuple[Variable, ...] = (
        "radius subtracted from the sensed distance by both fields (Python default: the plant's r)",
        (TABLE1["r"],), "exact"),
     _i("field", *_P, (), "avoidance field: 0 = MFI (eq. 12-13), 1 = EFP baseline", (0,), "exact"),
+    _i("avoidance", *_P, (),
+       "avoidance mode: 0 = tip (the paper's), 1 = whole body (reads phi, length, J_body)", (0,), "exact"),
+    _i("safety", *_P, (), "body mode: 1 = safety layer on (task-priority inversion near contact), 0 = off",
+       (1,), "exact"),
+    _f("d_stop", *_P, (), "m", "body mode, safety layer: tube clearance at which a body point may no longer "
+       "approach (>= 0)", (BODY_DEFAULTS["d_stop"],), "exact"),
+    _f("k_safe", *_P, (), "1/s", "body mode, safety layer: gain of the allowed approach speed "
+       "k_safe (d - d_stop) (> 0)", (BODY_DEFAULTS["k_safe"],), "exact"),
     _f("q0", *_P, (6,), Q_UNITS, "set-points at the start (the plant's start state q)",
        Q_START_DEFAULT, "exact"),
     # --- goals, visited in order
@@ -133,6 +153,12 @@ _DECLARED: tuple[Variable, ...] = (
     _f("x_tip", "input", "continuous", (3,), "m", "measured tip position (plant output x_tip)", (0.0,) * 3),
     _f("J", "input", "continuous", (3, 6), _J_UNITS, "tip Jacobian (plant output J, row-major)", (0.0,) * 18),
     _f("kappa", "input", "continuous", (), "1/m", "measured curvature (plant output kappa)", (0.0,)),
+    _f("phi", "input", "continuous", (), "rad", "measured bending-plane angle (plant output phi; body mode)",
+       (0.0,)),
+    _f("length", "input", "continuous", (), "m", "measured arm length (plant output length; body mode)",
+       (TABLE1["l0"],)),
+    _f("J_body", "input", "continuous", (N_BODY, 3, 6), _J_BODY_UNITS,
+       "backbone Jacobians d body[k]/dq (plant output J_body, row-major; body mode)", (0.0,) * (N_BODY * 18)),
     # --- outputs: after doStep(t, h), the values computed from the inputs at t
     _f("q_cmd", "output", "discrete", (6,), Q_UNITS, "actuator set-points to hold over the step",
        None, "calculated"),
@@ -140,6 +166,11 @@ _DECLARED: tuple[Variable, ...] = (
     _f("r_o", "output", "discrete", (3,), "m",
        "sensed tip-to-obstacle vector (0 when nothing is in range, see sensed)", None, "calculated"),
     _f("goal_time", "output", "discrete", (_G,), "s", "time each goal was reached (-1: not yet)",
+       None, "calculated"),
+    _f("body_point", "output", "discrete", (3,), "m",
+       "body mode: arc point of the nearest body reading that acted in the step (NaN: none; tip mode: NaN)",
+       None, "calculated"),
+    _f("body_s", "output", "discrete", (), "m", "body mode: its arc length (NaN: none; tip mode: NaN)",
        None, "calculated"),
     _i("goal_index", "output", "discrete", (), "current goal (0-based)", None, "calculated"),
     _b("done", "every goal reached (the PD stop holds the last)"),
@@ -160,5 +191,6 @@ COUNT: dict[str, int] = _LAYOUT.count
 by_name = _LAYOUT.by_name
 
 
-__all__ = ["MODEL_IDENTIFIER", "MAX_GOALS", "MAX_OBSTACLES", "OBSTACLE_KINDS", "FIELDS", "GAIN_DEFAULTS",
+__all__ = ["MODEL_IDENTIFIER", "MAX_GOALS", "MAX_OBSTACLES", "OBSTACLE_KINDS", "FIELDS", "AVOIDANCE", "BODY_INPUTS",
+           "BODY_DEFAULTS", "N_BODY", "GAIN_DEFAULTS",
            "VARIABLES", "VR_TIME", "FIRST_VR", "COUNT", "TYPES", "by_name"]

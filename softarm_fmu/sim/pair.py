@@ -6,7 +6,8 @@
   goals or obstacles than the FMU holds is a :class:`~softarm_fmu.errors.ParameterError`
   naming the count and the capacity.
 * :func:`run_pair` -- the minimal Gauss-Seidel master of the two FMUs.  Per step ``t_k``:
-  read the plant outputs (``q, x_tip, J, kappa``), set them as the controller's inputs, step
+  read the plant outputs (``q, x_tip, J, kappa``; body avoidance also ``phi, length, J_body``,
+  :func:`plant_outputs`), set them as the controller's inputs, step
   the controller (it computes from the inputs at ``t_k``), read its ``q_cmd``, set the
   plant's ``q_cmd``, step the plant.  This is the Python master's order
   (:mod:`softarm_fmu.sim.cosim`), so both give the same trajectories.
@@ -30,22 +31,62 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..controller.gains import Gains
-from ..errors import FMUError, ParameterError
+from ..errors import FMUError, ParameterError, ScenarioError
 from ..fmi import FMUFile, FMUInstance, load_fmu
 from ..fmu import nav_variables as nv
 from ..telemetry import Channel
 from ..world.obstacles import Box, Rectangle, Sphere
 
-__all__ = ["nav_parameters", "NavFMUController", "run_pair", "PairResult", "PLANT_OUTPUTS"]
+__all__ = ["nav_parameters", "NavFMUController", "run_pair", "PairResult", "PLANT_OUTPUTS", "plant_outputs"]
 
-#: Plant outputs the controller FMU reads (its inputs of the same names).
+#: Plant outputs the controller FMU reads (its inputs of the same names) in tip mode.
 PLANT_OUTPUTS: tuple[str, ...] = ("q", "x_tip", "J", "kappa")
+
+
+def plant_outputs(avoidance: str = "tip") -> tuple[str, ...]:
+    """The plant outputs SoftArmNav reads in ``avoidance`` mode (tip: :data:`PLANT_OUTPUTS`; body: also
+    ``phi``, ``length``, ``J_body``), in the order of :meth:`Controller.step
+    <softarm_fmu.controller.core.Controller.step>`'s arguments.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown mode.
+    """
+    if avoidance not in nv.AVOIDANCE:
+        raise ParameterError(f"avoidance must be one of {list(nv.AVOIDANCE)}, got {avoidance!r}")
+    return PLANT_OUTPUTS + (nv.BODY_INPUTS if avoidance == "body" else ())
+
+
+def _mode_of(params: Mapping[str, Any]) -> str:
+    """The avoidance mode of SoftArmNav parameter values (tip when not given)."""
+    code = int(np.asarray(params.get("avoidance", [nv.AVOIDANCE["tip"]])).reshape(-1)[0])
+    for k, c in nv.AVOIDANCE.items():
+        if c == code:
+            return k
+    raise ParameterError(f"avoidance = {code} is not an avoidance mode code {nv.AVOIDANCE}")
+
+
+def _check_body_plant(f: FMUFile, mode: str) -> None:
+    """Body mode needs the plant outputs phi, length and J_body of SoftArmNav's shape."""
+    if mode != "body":
+        return
+    missing = [n for n in nv.BODY_INPUTS if not f.has(n)]
+    if missing:
+        raise ParameterError(f"body avoidance needs the plant outputs {list(nv.BODY_INPUTS)}; FMU "
+                             f"{f.path.name!r} lacks {missing}")
+    shape = tuple(f.variable("J_body").shape)
+    if shape != (nv.N_BODY, 3, 6):
+        raise ParameterError(f"SoftArmNav reads J_body of shape {(nv.N_BODY, 3, 6)}; FMU {f.path.name!r} "
+                             f"has {shape}")
 #: Controller outputs read after each of its steps.
 NAV_OUTPUTS: tuple[str, ...] = ("q_cmd", "xdot", "r_o", "goal_time")
 
 
 def nav_parameters(gains: Gains, plant: Any, goals: Sequence[Any], obstacles: Sequence[Any], q0: Sequence[float],
-                   kind: str = "mfi", clearance_radius: float | None = None) -> dict[str, np.ndarray]:
+                   kind: str = "mfi", clearance_radius: float | None = None, avoidance: str = "tip",
+                   safety: bool = True, d_stop: float | None = None,
+                   k_safe: float | None = None) -> dict[str, np.ndarray]:
     """SoftArmNav parameter values (name -> flat array) of a Python controller configuration.
 
     Parameters
@@ -60,14 +101,23 @@ def nav_parameters(gains: Gains, plant: Any, goals: Sequence[Any], obstacles: Se
     kind : {"mfi", "efp"}
     clearance_radius : float, optional
         Default the plant's ``r`` (as :class:`~softarm_fmu.controller.core.Controller`).
+    avoidance : {"tip", "body"}
+        The controller's ``avoidance`` (body: the FMU then reads ``phi``, ``length``, ``J_body``).
+    safety : bool
+        Body mode: the safety layer (``Controller(safety=...)``).
+    d_stop, k_safe : float, optional
+        Body mode: the safety layer's constants (default :data:`~softarm_fmu.controller.body.D_STOP`,
+        :data:`~softarm_fmu.controller.body.K_SAFE`, the values ``Controller`` uses).
 
     Raises
     ------
     ParameterError
-        More goals or obstacles than the FMU holds, no goal, an unknown kind or obstacle type.
+        More goals or obstacles than the FMU holds, no goal, an unknown kind, mode or obstacle type.
     """
     if kind not in nv.FIELDS:
         raise ParameterError(f"controller kind must be one of {list(nv.FIELDS)}, got {kind!r}")
+    if avoidance not in nv.AVOIDANCE:
+        raise ParameterError(f"avoidance must be one of {list(nv.AVOIDANCE)}, got {avoidance!r}")
     if not 1 <= len(goals) <= nv.MAX_GOALS:
         raise ParameterError(f"the scenario has {len(goals)} goals; SoftArmNav holds 1 to {nv.MAX_GOALS}")
     if len(obstacles) > nv.MAX_OBSTACLES:
@@ -79,7 +129,10 @@ def nav_parameters(gains: Gains, plant: Any, goals: Sequence[Any], obstacles: Se
         **{k: getattr(gains, "lambda_" if k == "lambda" else k) for k in nv.GAIN_DEFAULTS},
         "r_ref": np.asarray(gains.r_ref, dtype=float),
         "clearance_radius": float(plant.r) if clearance_radius is None else float(clearance_radius),
-        "field": nv.FIELDS[kind], "q0": np.asarray(q0, dtype=float),
+        "field": nv.FIELDS[kind], "avoidance": nv.AVOIDANCE[avoidance], "safety": 1 if safety else 0,
+        "d_stop": nv.BODY_DEFAULTS["d_stop"] if d_stop is None else float(d_stop),
+        "k_safe": nv.BODY_DEFAULTS["k_safe"] if k_safe is None else float(k_safe),
+        "q0": np.asarray(q0, dtype=float),
         "n_goals": len(goals), "n_obstacles": len(obstacles),
     }
     G, O = nv.MAX_GOALS, nv.MAX_OBSTACLES
@@ -155,6 +208,19 @@ class _Typed:
         return get
 
 
+#: The FMU's message when a body-mode start touches an obstacle (nav_fmu.c).
+_START_TOUCH = "the start body touches obstacle"
+
+
+def _start_error(exc: FMUError, mode: str, k: int) -> BaseException:
+    """A first-step body-mode start error as :class:`ScenarioError` (the FMU's message), else ``exc``."""
+    log = str(getattr(exc, "log", "") or "")
+    if mode == "body" and k == 0 and _START_TOUCH in log:
+        line = next(x for x in log.splitlines() if _START_TOUCH in x)
+        return ScenarioError(line.strip())
+    return exc
+
+
 def _open_nav(fmu: FMUFile, params: Mapping[str, np.ndarray], name: str, t0: float) -> tuple[FMUInstance, _Typed]:
     """Instantiate SoftArmNav, set ``params``, initialise (Step Mode on return)."""
     if fmu.model_identifier != nv.MODEL_IDENTIFIER:
@@ -185,11 +251,15 @@ class NavFMUController:
     fmu : path or FMUFile
         A SoftArmNav FMU (FMI 2.0 or 3.0).
     params : mapping
-        Its parameters (:func:`nav_parameters`); ``q0`` is replaced at :meth:`reset`.
+        Its parameters (:func:`nav_parameters`); ``q0`` is replaced at :meth:`reset`.  Their
+        ``avoidance`` decides the plant outputs read (:attr:`inputs`, :func:`plant_outputs`) and
+        the telemetry (body mode: also ``body_point``, ``body_s``, as the Python controller's).
 
     Each :meth:`step` is one ``doStep`` of the FMU at ``t_k = k dt`` with the plant outputs
     as inputs; ``goals_reached_at`` comes from the FMU's ``goal_time``.  Call :meth:`close`
-    (or use ``with``) to free the instance.
+    (or use ``with``) to free the instance.  In body mode a start body touching an obstacle
+    (the FMU's error at its first ``doStep``) is a :class:`~softarm_fmu.errors.ScenarioError`
+    with the FMU's message, as the Python controller raises it.
     """
 
     inputs: tuple[str, ...] = PLANT_OUTPUTS
@@ -202,6 +272,10 @@ class NavFMUController:
         self.name = name
         self.dt = float(self.params["dt"][0])
         self.n_goals = int(self.params["n_goals"][0])
+        self.avoidance = _mode_of(self.params)
+        self.inputs = plant_outputs(self.avoidance)
+        if self.avoidance == "body":
+            self.telemetry = {**NavFMUController.telemetry, "body_point": Channel((3,)), "body_s": Channel(())}
         self.inst: FMUInstance | None = None
         self.done = False
         self.goals_reached_at: list[float | None] = [None] * self.n_goals
@@ -214,24 +288,44 @@ class NavFMUController:
         inst, typed = _open_nav(self.fmu, self.params, self.name, 0.0)
         self.inst = inst
         f = self.fmu
-        self._w = inst.writer(PLANT_OUTPUTS)
-        self._views = [self._w[n] for n in PLANT_OUTPUTS]
-        self._r = inst.reader(NAV_OUTPUTS)
+        self._w = inst.writer(self.inputs)
+        self._views = [self._w[n] for n in self.inputs]
+        outs = NAV_OUTPUTS + (("body_point", "body_s") if self.avoidance == "body" else ())
+        self._r = inst.reader(outs)
         self._qc, self._xd, self._ro, self._gt = (self._r[n] for n in NAV_OUTPUTS)
+        if self.avoidance == "body":
+            self._bp, self._bs = self._r["body_point"], self._r["body_s"]
         self._gi = typed.getter([f.variable("goal_index")], boolean=False)
         self._bo = typed.getter([f.variable("done"), f.variable("sensed")], boolean=True)
         self._k = 0
         self.done = False
         self.goals_reached_at = [None] * self.n_goals
-        self._tele: tuple[Any, ...] = (None, -1, None)
+        self._tele: tuple[Any, ...] = (None, -1, None) + ((None, None) if self.avoidance == "body" else ())
 
-    def step(self, q: np.ndarray, x_tip: np.ndarray, J: np.ndarray, kappa: Any) -> np.ndarray:
-        """One ``doStep`` of the controller FMU from the plant outputs at ``t_k``; returns ``q_cmd``."""
+    def step(self, q: np.ndarray, x_tip: np.ndarray, J: np.ndarray, kappa: Any, phi: Any = None,
+             length: Any = None, J_body: np.ndarray | None = None) -> np.ndarray:
+        """One ``doStep`` of the controller FMU from the plant outputs at ``t_k``; returns ``q_cmd``.
+
+        Raises
+        ------
+        ParameterError
+            Body mode without ``phi``, ``length`` or ``J_body``.
+        ScenarioError
+            Body mode, first step: the start body touches an obstacle (the FMU's message).
+        """
         assert self.inst is not None, "reset() first"
-        for view, val in zip(self._views, (q, x_tip, J, kappa)):
+        vals: tuple[Any, ...] = (q, x_tip, J, kappa)
+        if self.avoidance == "body":
+            if phi is None or length is None or J_body is None:
+                raise ParameterError("body avoidance needs the plant's phi, length and J_body at every step")
+            vals += (phi, length, J_body)
+        for view, val in zip(self._views, vals):
             view[...] = val
         self._w.write()
-        self.inst.do_step(self._k * self.dt, self.dt)
+        try:
+            self.inst.do_step(self._k * self.dt, self.dt)
+        except FMUError as exc:
+            raise _start_error(exc, self.avoidance, self._k) from exc
         self._k += 1
         self._r.read()
         gi = self._gi()[0]
@@ -239,11 +333,16 @@ class NavFMUController:
         if bool(done) != self.done or gi != self._tele[1]:  # a goal was reached
             self.goals_reached_at = [float(t) if t >= 0 else None for t in self._gt[: self.n_goals]]
         self.done = bool(done)
-        self._tele = (self._xd.copy(), int(gi), self._ro.copy() if sensed else None)
+        tele: tuple[Any, ...] = (self._xd.copy(), int(gi), self._ro.copy() if sensed else None)
+        if self.avoidance == "body":
+            has = bool(np.isfinite(self._bs[()]))
+            tele += (self._bp.copy() if has else None, float(self._bs[()]) if has else None)
+        self._tele = tele
         return self._qc.copy()
 
     def telemetry_values(self) -> tuple[Any, ...]:
-        """``xdot``, ``goal_index``, ``r_o`` (``None`` when nothing is sensed) after the last step."""
+        """``xdot``, ``goal_index``, ``r_o`` (``None`` when nothing is sensed) after the last step;
+        body mode also ``body_point``, ``body_s`` (``None`` when no body reading acted)."""
         return self._tele
 
     def finish(self) -> None:
@@ -290,9 +389,22 @@ def run_pair(plant: str | Path | FMUFile, controller: str | Path | FMUFile, nav_
 
     The plant starts at ``q_start`` with ``q_cmd = q_start``; the controller's ``q0`` is set to
     it.  Stops ``hold_s`` after the controller reports ``done`` (as the Python master).
+    The plant outputs passed are those of ``nav_params``' avoidance mode (:func:`plant_outputs`);
+    body mode records the telemetry ``body_point`` and ``body_s`` in ``extra``.
+
+    Raises
+    ------
+    ParameterError
+        A bad duration; body mode on a plant without ``phi``, ``length``, ``J_body``.
+    ScenarioError
+        Body mode: the start body touches an obstacle (the controller FMU's first step).
     """
     pf = plant if isinstance(plant, FMUFile) else load_fmu(plant)
     cf = controller if isinstance(controller, FMUFile) else load_fmu(controller)
+    mode = _mode_of(nav_params)
+    _check_body_plant(pf, mode)
+    names = plant_outputs(mode)
+    body = mode == "body"
     dt = float(np.asarray(nav_params["dt"]).reshape(-1)[0])
     if not (math.isfinite(duration) and duration >= 0):
         raise ParameterError(f"duration = {duration!r} must be a non-negative number of seconds")
@@ -302,6 +414,7 @@ def run_pair(plant: str | Path | FMUFile, controller: str | Path | FMUFile, nav_
     t_rec = np.full(n + 1, np.nan)
     rec = {k: np.full((n + 1, s), np.nan) for k, s in (("q", 6), ("x_tip", 3), ("q_cmd", 6), ("xdot", 3))}
     gidx = np.full(n + 1, -1, dtype=np.int64)
+    bpt, bs = (np.full((n + 1, 3), np.nan), np.full(n + 1, np.nan)) if body else (None, None)
     wall0 = time.perf_counter()
     p = pf.instantiate("plant")
     c = None
@@ -313,9 +426,9 @@ def run_pair(plant: str | Path | FMUFile, controller: str | Path | FMUFile, nav_
         p.enter_initialization(0.0, n * dt)
         p.exit_initialization()
         c, typed = _open_nav(cf, params, "controller", 0.0)
-        p_out = p.reader(PLANT_OUTPUTS)        # plant -> controller, one call each way
-        c_in = c.writer(PLANT_OUTPUTS)
-        c_out = c.reader(("q_cmd", "xdot", "goal_time"))
+        p_out = p.reader(names)        # plant -> controller, one call each way
+        c_in = c.writer(names)
+        c_out = c.reader(("q_cmd", "xdot", "goal_time") + (("body_point", "body_s") if body else ()))
         p_in = p.writer(("q_cmd",))
         get_gi = typed.getter([cf.variable("goal_index")], boolean=False)
         get_done = typed.getter([cf.variable("done")], boolean=True)
@@ -330,10 +443,15 @@ def run_pair(plant: str | Path | FMUFile, controller: str | Path | FMUFile, nav_
                 break
             c_in.values[:] = p_out.values
             c_in.write()
-            c.do_step(k * dt, dt)
+            try:
+                c.do_step(k * dt, dt)
+            except FMUError as exc:
+                raise _start_error(exc, mode, k) from exc
             c_out.read()
             p_in.values[:] = c_out["q_cmd"]
             rec["q_cmd"][k], rec["xdot"][k] = c_out["q_cmd"], c_out["xdot"]
+            if body:
+                bpt[k], bs[k] = c_out["body_point"], c_out["body_s"]
             gidx[k] = get_gi()[0]
             p_in.write()
             p.do_step(k * dt, dt)
@@ -354,5 +472,6 @@ def run_pair(plant: str | Path | FMUFile, controller: str | Path | FMUFile, nav_
         if c is not None:
             c.free()
     m = k + 1
+    extra: dict[str, Any] = {"body_point": bpt[:m], "body_s": bs[:m]} if body else {}
     return PairResult(t_rec[:m], rec["q"][:m], rec["x_tip"][:m], rec["q_cmd"][:m], rec["xdot"][:m], gidx[:m],
-                      done, [float(x) if x >= 0 else None for x in gt], k, time.perf_counter() - wall0)
+                      done, [float(x) if x >= 0 else None for x in gt], k, time.perf_counter() - wall0, extra)
