@@ -223,6 +223,24 @@ def test_collision_details_sees_a_plate_crossed_between_samples() -> None:
     assert d2["tip_path_min_clearance_m"] == pytest.approx(0.03, abs=1e-9)
 
 
+def test_path_segment_distance_equals_the_search_over_every_segment() -> None:
+    """Bit for bit: the minimum and the touch flags of the pruned search are those of
+    ``segment_distance`` over all segments (random walks past, into and through obstacles)."""
+    from softarm_fmu.world.obstacles import Box
+
+    rng = np.random.default_rng(5)
+    obs = [Sphere(np.array([0.05, 0.0, 0.1]), 0.02), Box(np.array([0.05, 0.02, 0.05]), np.array([0.03, 0.04, 0.05])),
+           Rectangle(np.array([0.05, 0.0, 0.1]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), np.array([0.1, 0.1]))]
+    for trial in range(60):
+        n = int(rng.integers(2, 900))
+        x = np.array([0.0, 0.0, 0.1]) + np.cumsum(rng.normal(0.0, 0.001, (n, 3)), axis=0) \
+            + np.linspace(0.0, 1.0, n)[:, None] * rng.uniform(-0.1, 0.15, 3)
+        for ob in obs:
+            seg = np.asarray(ob.segment_distance(x[:-1], x[1:])).reshape(n - 1)
+            m, touch = bench.path_segment_distance(ob, x)
+            assert m == float(np.min(seg)) and np.array_equal(touch, seg <= bench.TOUCH_M), (trial, ob)
+
+
 def test_collision_details_locates_body_collisions() -> None:
     # a sphere beside the shaft (z = 0.05), 10 mm from the backbone (< r); the tip end well clear
     sphere = Sphere(np.array([0.03, 0.0, 0.05]), 0.02)

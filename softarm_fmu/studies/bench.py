@@ -117,6 +117,55 @@ def _environment(seed: int, dist: str, duration: float | None = None) -> Any:
     return _environment_cached(generate, int(seed), str(dist), duration)
 
 
+#: Slack of the Lipschitz bounds of :func:`path_segment_distance` against rounding [m].
+SEGMENT_SLACK = 1e-9
+
+
+def path_segment_distance(ob: Any, x: np.ndarray, d_x: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+    """``min(seg)`` and ``seg <= TOUCH_M`` of ``seg = ob.segment_distance(x[:-1], x[1:])``, searching few segments.
+
+    The signed distance is 1-Lipschitz, so over segment ``i`` (length ``L_i``) it is
+    at least ``(d_i + d_i+1 - L_i) / 2`` (``d`` the distances of the samples), and
+    ``segment_distance`` (actual distances of points on the segment and its ends) is
+    never below that, nor above ``min(d_i, d_i+1)``.  Only the segments whose bound
+    reaches the smallest sample distance or :data:`TOUCH_M` (with
+    :data:`SEGMENT_SLACK`) can hold the minimum or touch; their golden-section searches
+    run on those segments (at least two, as a batch of one takes another numpy path),
+    the others are neither.  The values are those of the search over all segments:
+    its arithmetic is per segment.
+
+    Parameters
+    ----------
+    ob : Obstacle
+    x : (n, 3) array, n >= 2
+        Path samples.
+    d_x : (n,) array, optional
+        ``ob.signed_distance(x)`` if already computed.
+
+    Returns
+    -------
+    seg_min : float
+    touch : (n - 1,) bool array
+    """
+    from ..world.obstacles import Box, Rectangle, Sphere
+
+    x = np.asarray(x, dtype=float)
+    m = len(x) - 1
+    if type(ob) not in (Sphere, Rectangle, Box) or m <= 2:  # unknown Lipschitz-ness, or nothing to save
+        seg = np.asarray(ob.segment_distance(x[:-1], x[1:]), dtype=float).reshape(m)
+        return float(np.min(seg)), seg <= TOUCH_M
+    d = np.asarray(ob.signed_distance(x) if d_x is None else d_x, dtype=float).reshape(m + 1)
+    length = np.sqrt(np.sum((x[1:] - x[:-1]) ** 2, axis=1))
+    lower = 0.5 * (d[:-1] + d[1:] - length) - SEGMENT_SLACK
+    cand = np.flatnonzero((lower <= float(np.min(d)) + SEGMENT_SLACK) | (lower <= TOUCH_M + SEGMENT_SLACK))
+    if len(cand) < 2:
+        cand = np.array([0, 1]) if len(cand) == 0 else np.sort(np.r_[cand, 1 if cand[0] == 0 else cand[0] - 1])
+    seg = np.asarray(ob.segment_distance(x[cand], x[cand + 1]), dtype=float).reshape(len(cand))
+    touch = np.zeros(m, dtype=bool)
+    touch[cand] = seg <= TOUCH_M
+    return float(np.min(seg)), touch
+
+
 def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
     """Where a run came closest to (or into) the obstacles, per obstacle, from its recording.
 
@@ -150,15 +199,18 @@ def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
     tip_hit = body_hit = False
     for j, ob in enumerate(sc.obstacles):
         d_tip = np.asarray(ob.signed_distance(x), dtype=float).reshape(n)
-        seg = np.asarray(ob.segment_distance(x[:-1], x[1:]), dtype=float) if n > 1 else d_tip
+        if n > 1:
+            seg_min, touch = path_segment_distance(ob, x, d_tip)
+        else:
+            seg_min, touch = float(np.min(d_tip)), np.zeros(0, dtype=bool)
         d_body = np.asarray(ob.signed_distance(body.reshape(-1, 3)), dtype=float).reshape(body.shape[:2]) - r
-        tip_path_min = min(tip_path_min, float(np.min(seg)), float(np.min(d_tip)))
-        t_hit = bool(np.min(d_tip) < 0.0 or np.min(seg) <= TOUCH_M)
+        tip_path_min = min(tip_path_min, seg_min, float(np.min(d_tip)))
+        t_hit = bool(np.min(d_tip) < 0.0 or seg_min <= TOUCH_M)
         b_hit = bool(np.min(d_body) < 0.0)
         if t_hit or b_hit:
             hit_kinds.append(kinds[j] if j < len(kinds) else type(ob).__name__.lower())
             k_first = int(np.flatnonzero((np.min(d_body, axis=1) < 0.0) | (d_tip < 0.0)
-                                         | np.r_[seg <= TOUCH_M, False])[0])
+                                         | np.r_[touch, False])[0])
             first = k_first * res.dt if first is None else min(first, k_first * res.dt)
         tip_hit |= t_hit
         body_hit |= b_hit
