@@ -97,6 +97,9 @@ def parser() -> argparse.ArgumentParser:
     _add_avoidance(p, both=True)
     _add_params(p)
     p.add_argument("--out", default=None, help="output folder (default: out/bench)")
+    p.add_argument("--engine", choices=["python", "c"], default="python",
+                   help="closed loop: the Python controller (default) or the controller FMU SoftArmNav (c) "
+                        "in its place, same rows")
     _add_dask(p)
     p.set_defaults(func=_lazy("softarm_fmu.studies.bench:cli_bench"))
 

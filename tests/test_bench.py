@@ -367,3 +367,56 @@ def test_cli_bench_defaults_to_the_mixed_scenes_in_body_mode(tmp_path: Path, fmu
         rows = list(csv.DictReader(fh))
     assert [r["avoidance"] for r in rows] == ["body", "tip"]  # the obstacle-free reference runs tip mode
     assert {"collision_part", "closest_approach_s"} <= set(rows[0])
+
+
+# --------------------------------------------------------------------------- --engine c
+
+@pytest.fixture(scope="module")
+def nav2() -> Path:
+    import os
+
+    from softarm_fmu.fmu.nav_build import build_nav_fmu
+
+    return build_nav_fmu(2, os.environ.get("SOFTARM_TEST_FMU_DIR") or None)
+
+
+def test_engine_c_rows_equal_the_python_rows(fmu_paths, nav2) -> None:
+    """The controller FMU SoftArmNav in place of the Python controller (tip mode): the same rows,
+    every column but the timings (the C code repeats the Python arithmetic), serial and in a pool."""
+    seeds = [3, 4]
+    py = bench.run_bench(seeds, fmu_paths[2], progress=False, reference=True, distribution="mixed")
+    c = bench.run_bench(seeds, fmu_paths[2], progress=False, reference=True, distribution="mixed",
+                        engine="c", nav_fmu=nav2)
+    c2 = bench.run_bench(seeds, fmu_paths[2], workers=2, progress=False, reference=True, distribution="mixed",
+                         engine="c", nav_fmu=nav2, controllers=("mfi",))
+    volatile = {"wall_time_s", "steps_per_s"}
+    assert len(py) == len(c) == 6
+    for a, b in zip(py, c):
+        assert a.get("error") is None and b.get("error") is None
+        assert {k: v for k, v in a.items() if k not in volatile} == {k: v for k, v in b.items() if k not in volatile}
+    mfi = [r for r in py if r["controller"] in ("mfi", bench.REFERENCE)]
+    assert [{k: v for k, v in r.items() if k not in volatile} for r in c2] == \
+        [{k: v for k, v in r.items() if k not in volatile} for r in mfi]
+
+
+def test_engine_c_refuses_a_mode_softarmnav_lacks(fmu_paths, monkeypatch) -> None:
+    """Until pair.nav_parameters takes ``avoidance``, ``--engine c`` in body mode is a ParameterError
+    naming the combination (before any run); unknown engines too."""
+    import softarm_fmu.sim.pair as pair
+
+    with pytest.raises(ParameterError, match="engine 'rust'"):
+        bench.check_engine("rust")
+
+    def old_nav_parameters(gains, plant, goals, obstacles, q0, kind="mfi", clearance_radius=None):
+        raise AssertionError("not called")
+
+    monkeypatch.setattr(pair, "nav_parameters", old_nav_parameters)
+    assert bench.nav_supports("tip") and not bench.nav_supports("body")
+    with pytest.raises(ParameterError, match="--engine c with --avoidance body"):
+        bench.run_bench([0], fmu_paths[2], progress=False, modes=("body",), engine="c")
+    bench.check_engine("c", ("tip",))  # tip mode needs nothing new
+
+
+def test_engine_c_through_dask_is_refused(fmu_paths) -> None:
+    with pytest.raises(ParameterError, match="not through Dask"):
+        bench.run_bench([0], fmu_paths[2], progress=False, engine="c", dask=object(), nav_fmu="x.fmu")

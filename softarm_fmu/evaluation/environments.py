@@ -307,9 +307,9 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     Spheres: :func:`obstacle_gap` (one signed distance).  Two polytopes:
 
     1. bounding spheres: the gap is at least ``|c_a - c_b| - R_a - R_b``; and it is at
-       most the distance of one's centre (a point of it) to the other: below
-       ``min_gap`` (less :data:`GAP_SLACK`) the full search, which converges to the
-       smallest distance of an edge to the other one within ~1e-13 m, is below it too;
+       most the distance of one's centre (a point of it) to the other, or 0 where that is
+       inside: below ``min_gap`` (less :data:`GAP_SLACK`) the full search, which converges
+       to the smallest distance of an edge to the other one within ~1e-13 m, is below it too;
     2. the same golden-section search as :func:`obstacle_gap`, stopped after
        ``k`` of its 60 iterations (:data:`GAP_STAGES`).  Its value ``U`` per edge is
        what the full search has after ``k`` iterations, computed by the same code on
@@ -329,7 +329,8 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     centre = float(np.linalg.norm(a.center - b.center))
     if centre - a.bounding_radius - b.bounding_radius >= min_gap + GAP_SLACK:
         return True
-    if min(float(b.signed_distance(a.center)), float(a.signed_distance(b.center))) < min_gap - GAP_SLACK:
+    # the full search ends within ~1e-13 m above max(that distance, 0) (it stays >= 0 along a plate)
+    if max(min(float(b.signed_distance(a.center)), float(a.signed_distance(b.center))), 0.0) < min_gap - GAP_SLACK:
         return False
     edges = [(q, *_edges(p)) for p, q in ((a, b), (b, a))]
     lengths = [np.linalg.norm(e1 - e0, axis=1) for _q, e0, e1 in edges]

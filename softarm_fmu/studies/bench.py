@@ -49,7 +49,9 @@ __all__ = [
     "write_csv",
     "cli_bench",
     "CONTROLLERS",
+    "ENGINES",
     "FAILURE_CAUSES",
+    "check_engine",
     "REFERENCE",
 ]
 
@@ -61,6 +63,8 @@ KINDS: tuple[str, ...] = ("wall", "plate", "sphere", "float_sphere", "float_plat
                           "floor_box", "curtain", "fence")
 #: Controller label of the reachability reference runs (MFI, obstacles removed).
 REFERENCE = "mfi_free"
+#: Closed-loop engines: the Python controller, or the controller FMU SoftArmNav (C) in its place.
+ENGINES: tuple[str, ...] = ("python", "c")
 #: Failure causes, in order of precedence.
 FAILURE_CAUSES: tuple[str, ...] = ("error", "tip_collision", "body_collision", "stall", "stopped_short", "timeout")
 
@@ -75,14 +79,16 @@ R_GL = Gains().r_gl
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(fmu_path: str, params: list[str]) -> None:
+def _init_worker(fmu_path: str, params: list[str], nav_path: str | None = None) -> None:
     from ..fmi import load_fmu
 
     _WORKER["fmu"] = load_fmu(fmu_path)
     _WORKER["params"] = params
+    if nav_path is not None:
+        _WORKER["nav"] = load_fmu(nav_path)
 
 
-def _init_pool_worker(fmu_path: str, params: list[str]) -> None:
+def _init_pool_worker(fmu_path: str, params: list[str], nav_path: str | None = None) -> None:
     """Initializer of a pool process: Ctrl-C is the parent's to handle (it stops the pool),
     and the extracted FMU is removed when the process ends, whichever way."""
     import atexit
@@ -97,7 +103,61 @@ def _init_pool_worker(fmu_path: str, params: list[str]) -> None:
 
     util.Finalize(None, remove_extracted, exitpriority=100)
     atexit.register(remove_extracted)
-    _init_worker(fmu_path, params)
+    _init_worker(fmu_path, params, nav_path)
+
+
+def nav_supports(avoidance: str) -> bool:
+    """Whether :mod:`softarm_fmu.sim.pair` can configure SoftArmNav for ``avoidance``.
+
+    Tip mode always; body mode once :func:`~softarm_fmu.sim.pair.nav_parameters` takes an
+    ``avoidance`` argument (SoftArmNav's body mode), read from its signature.
+    """
+    if avoidance == "tip":
+        return True
+    import inspect
+
+    from ..sim.pair import nav_parameters
+
+    return "avoidance" in inspect.signature(nav_parameters).parameters
+
+
+def check_engine(engine: str, modes: Sequence[str] = ("tip",)) -> None:
+    """Refuse an unknown engine, or the ``c`` engine in a mode SoftArmNav does not have (yet).
+
+    Raises
+    ------
+    ParameterError
+        Naming the engine and the unsupported avoidance mode.
+    """
+    if engine not in ENGINES:
+        raise ParameterError(f"engine {engine!r}: expected one of {list(ENGINES)}")
+    if engine == "c":
+        bad = [m for m in dict.fromkeys(modes) if not nav_supports(m)]
+        if bad:
+            raise ParameterError(f"--engine c with --avoidance {bad[0]}: the controller FMU SoftArmNav "
+                                 f"(softarm_fmu.sim.pair.nav_parameters) has no {bad[0]} avoidance mode yet; "
+                                 f"use --engine python or --avoidance tip")
+
+
+def _nav_factory(sc: Any, kind: str, avoidance: str) -> tuple[Any, list[Any]]:
+    """``make_controller`` of :func:`~softarm_fmu.sim.run.execute` running SoftArmNav (the worker's
+    ``nav`` FMU) configured as the Python controller would be, and the list of the instances made
+    (to close)."""
+    from ..controller.gains import gains_from_overrides
+    from ..sim.pair import NavFMUController, nav_parameters
+    from ..sim.run import parse_params
+
+    gains = gains_from_overrides(parse_params(list(_WORKER["params"]))[0])
+    made: list[Any] = []
+    extra = {"avoidance": avoidance} if avoidance != "tip" else {}
+
+    def make(plant: Any) -> Any:
+        c = NavFMUController(_WORKER["nav"], nav_parameters(gains, plant, sc.goals, sc.obstacles, sc.q_start,
+                                                            kind, **extra))
+        made.append(c)
+        return c
+
+    return make, made
 
 
 #: Environments kept per process by :func:`_environment` (a bench runs each seed 3+ times).
@@ -264,10 +324,12 @@ def failure_cause(row: dict[str, Any]) -> str | None:
 def run_one(task: Sequence[Any]) -> dict[str, Any]:
     """Run one environment in this (worker) process; one CSV row.
 
-    ``task`` is ``(seed, controller[, duration[, distribution[, avoidance]]])``;
+    ``task`` is ``(seed, controller[, duration[, distribution[, avoidance[, engine]]]])``;
     ``duration`` ``None`` is the environment's own, ``distribution`` defaults to
     ``"paper"``, ``avoidance`` to ``"tip"`` (the paper's; ``"body"``: whole-body
-    avoidance, docs/body_avoidance.md).  The
+    avoidance, docs/body_avoidance.md), ``engine`` to ``"python"`` (``"c"``: the controller
+    FMU SoftArmNav, loaded by the worker's initialiser, in place of the Python controller,
+    under the same master, recording and metrics).  The
     controller :data:`REFERENCE` runs MFI with the obstacles removed (tip mode: nothing to avoid).
     """
     from ..sim.run import execute
@@ -277,6 +339,7 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
     duration = task[2] if len(task) > 2 else None
     dist = str(task[3]) if len(task) > 3 and task[3] is not None else "paper"
     avoidance = str(task[4]) if len(task) > 4 and task[4] is not None else "tip"
+    engine = str(task[5]) if len(task) > 5 and task[5] is not None else "python"
     env = _environment(seed, dist, duration)
     sc = env.scenario
     kind = controller
@@ -293,8 +356,15 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
         "goal_height_m": float(sc.goals[0].position[2]),
     }
     outcome = None
+    made: list[Any] = []
     try:
-        outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"], avoidance=avoidance)
+        if engine == "c":
+            check_engine(engine, (avoidance,))
+            make, made = _nav_factory(sc, kind, avoidance)
+            outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"], avoidance=avoidance,
+                              make_controller=make)
+        else:
+            outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"], avoidance=avoidance)
         m = dict(outcome.metrics)
     except RunInterrupted:
         raise  # Ctrl-C stops the bench, it is not a failed run
@@ -305,6 +375,9 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
         m = dict(outcome.metrics) if outcome is not None else {}
         m["error"] = f"{type(exc).__name__}: {exc}"
         m["success"] = False
+    finally:
+        for c in made:
+            c.close()
     m["controller"] = controller
     m["avoidance"] = avoidance
     row.update(m)
@@ -540,11 +613,16 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
               progress: bool = True, controllers: Sequence[str] = CONTROLLERS,
               duration: float | None = None, distribution: str = "paper",
               reference: bool = False, dask: Any = None,
-              modes: Sequence[str] = ("tip",)) -> list[dict[str, Any]]:
+              modes: Sequence[str] = ("tip",), engine: str = "python",
+              nav_fmu: str | Path | None = None) -> list[dict[str, Any]]:
     """Run every (seed, avoidance mode, controller); rows sorted by seed, then mode, then controller.
 
     ``modes``: the avoidance modes (``"tip"``, the paper's, by default; ``"body"``; both
     give paired rows on the same seeds).
+    ``engine``: ``"python"`` (the Python controller) or ``"c"`` (the controller FMU
+    SoftArmNav in its place, :func:`check_engine`; ``nav_fmu`` that FMU, default the built
+    one of the plant's FMI version).  The C controller repeats the Python one's arithmetic,
+    so in tip mode the rows are the same.
     ``reference=True`` adds a :data:`REFERENCE` run per seed (MFI, obstacles
     removed: is the goal reachable at all?).  ``workers > 1`` runs them in a
     pool of spawned processes (:func:`effective_workers`: no more than runs or
@@ -555,9 +633,17 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     Raises
     ------
     ParameterError
-        For an unknown distribution, controller or mode, or ``workers < 1``.
+        For an unknown distribution, controller, mode or engine, ``workers < 1``, the ``c``
+        engine in a mode SoftArmNav lacks or through Dask.
     """
     resolve_spec(distribution)
+    check_engine(engine, modes)
+    nav_path = None
+    if engine == "c":
+        if dask is not None:
+            raise ParameterError("--engine c runs in this process or a --workers pool, not through Dask "
+                                 "(the Dask workers receive the plant FMU only)")
+        nav_path = str(nav_fmu) if nav_fmu is not None else str(default_nav_fmu(fmu))
     if not isinstance(workers, numbers.Integral) or workers < 1:
         raise ParameterError(f"workers = {workers!r}: expected an integer >= 1")
     bad = [c for c in controllers if c not in (*CONTROLLERS, REFERENCE)]
@@ -571,10 +657,11 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     with_ref = reference or REFERENCE in controllers
     ctrls = main + ([REFERENCE] if with_ref else [])
     tasks = []
+    eng: tuple[str, ...] = () if engine == "python" else (engine,)  # the python engine's tasks as before
     for s in seeds:
-        tasks += [(int(s), c, duration, distribution, m) for m in modes for c in main]
+        tasks += [(int(s), c, duration, distribution, m, *eng) for m in modes for c in main]
         if with_ref:
-            tasks.append((int(s), REFERENCE, duration, distribution, "tip"))
+            tasks.append((int(s), REFERENCE, duration, distribution, "tip", *eng))
     order = {(m, c): i for i, (m, c) in enumerate([(m, c) for m in modes for c in main] + [("tip", REFERENCE)])}
 
     def key(r: dict[str, Any]) -> tuple[Any, ...]:
@@ -593,7 +680,7 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
         bar = tqdm(total=len(tasks), unit="run", desc=f"bench ({distribution})")
     try:
         if workers <= 1:
-            _init_worker(str(fmu), list(params))
+            _init_worker(str(fmu), list(params), nav_path)
             for t in tasks:
                 rows.append(run_one(t))
                 if bar is not None:
@@ -603,7 +690,7 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
 
             ctx = mp.get_context("spawn")
             pool = ctx.Pool(effective_workers(workers, len(tasks)), initializer=_init_pool_worker,
-                            initargs=(str(fmu), list(params)))
+                            initargs=(str(fmu), list(params), nav_path))
             try:
                 # a seed's runs to one worker (one environment generation per seed) when there
                 # are enough seeds to keep the workers busy; else one run at a time
@@ -627,19 +714,29 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     return rows
 
 
+def default_nav_fmu(fmu: str | Path) -> Path:
+    """The built SoftArmNav FMU of the FMI version of the plant FMU ``fmu`` (built if needed)."""
+    from ..fmi import load_fmu
+    from ..fmu.nav_build import build_nav_fmu
+
+    return build_nav_fmu(int(load_fmu(fmu).fmi_version))
+
+
 #: The files a bench writes into its folder.
 BENCH_FILES = frozenset({"environments.json", "runs.csv", "summary.json"})
 
 
 def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (), workers: int = 1,
                  fmi: int = 2, distribution: str = "paper", progress: bool = True, dask: Any = None,
-                 modes: Sequence[str] = ("tip",), controllers: Sequence[str] = CONTROLLERS) -> dict[str, Any]:
+                 modes: Sequence[str] = ("tip",), controllers: Sequence[str] = CONTROLLERS,
+                 engine: str = "python", nav_fmu: str | Path | None = None) -> dict[str, Any]:
     """Run seeds ``0..n-1`` (the controllers in each avoidance mode, and the reference) and write
     the three files into ``out``.
 
     ``out`` is checked first and replaced as a whole once all three files are written
     (:func:`softarm_fmu.outdir.staged_dir`): an interrupted or failed bench leaves it as it was.
-    Returns the summary (also written as ``summary.json``).
+    ``engine``, ``nav_fmu``: see :func:`run_bench`.  Returns the summary (also written as
+    ``summary.json``).
     """
     from ..outdir import check_out_dir, json_safe, staged_dir
 
@@ -649,7 +746,8 @@ def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (),
     with staged_dir(out) as stage:
         t0 = time.perf_counter()
         rows = run_bench(seeds, fmu, params, workers, progress=progress, distribution=distribution,
-                         reference=True, dask=dask, modes=modes, controllers=controllers)
+                         reference=True, dask=dask, modes=modes, controllers=controllers, engine=engine,
+                         nav_fmu=nav_fmu)
         wall = time.perf_counter() - t0
         envs = []  # after the runs: a serial bench generated them already (_environment)
         for s in seeds:
@@ -659,7 +757,7 @@ def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (),
         (stage / "environments.json").write_text(json.dumps(json_safe(envs), indent=1, allow_nan=False) + "\n")
         write_csv(rows, stage / "runs.csv")
         summary = summarise(rows)
-        summary.update(seeds=n, distribution=distribution, workers=workers, modes=list(modes),
+        summary.update(seeds=n, distribution=distribution, workers=workers, modes=list(modes), engine=engine,
                        workers_used=1 if workers <= 1 else effective_workers(workers, len(rows)),
                        fmi=int(fmi), params=list(params), wall_time_s=wall,
                        steps_total=int(sum(int(r.get("steps") or 0) for r in rows)))
@@ -675,6 +773,7 @@ def cli_bench(args: argparse.Namespace) -> int:
     from ..outdir import check_out_dir
     from ..sim.params import check_plant_parameters
     from ..sim.run import parse_params, resolve_avoidance
+    from .executors import dask_options
 
     n = int(args.seeds)
     if n < 1:
@@ -695,6 +794,15 @@ def cli_bench(args: argparse.Namespace) -> int:
     if note:
         print(f"softarm bench: {note}", file=sys.stderr)
     modes = ["body", "tip"] if requested == "both" else [mode]
+    engine = str(getattr(args, "engine", None) or "python")
+    check_engine(engine, modes)  # before building the controller FMU or running anything
+    nav = None
+    if engine == "c":
+        if dask_options(args) is not None:
+            raise ParameterError("--engine c runs in this process or a --workers pool, not through Dask")
+        from ..fmu.nav_build import build_nav_fmu
+
+        nav = build_nav_fmu(int(args.fmi))
     which = str(getattr(args, "controller", None) or "both")
     controllers = list(CONTROLLERS) if which == "both" else [which]
     out = Path(args.out) if getattr(args, "out", None) else Path("out") / "bench"
@@ -704,16 +812,15 @@ def cli_bench(args: argparse.Namespace) -> int:
     if workers != requested_w:
         print(f"workers: {requested_w} requested, using {workers} (no more than the {runs} runs "
               f"or the {effective_workers(10**9, 10**9)} CPUs)")
-    from .executors import dask_options
-
     try:
         summary = bench_to_dir(n, out, fmu, params, workers, int(args.fmi), distribution,
                                progress=sys.stderr.isatty(),  # a bar only for a person watching
                                dask=dask_options(args),  # --dask / --scheduler, else None
-                               modes=modes, controllers=controllers)
+                               modes=modes, controllers=controllers, engine=engine, nav_fmu=nav)
     except (KeyboardInterrupt, RunInterrupted):
         raise RunInterrupted(f"the workers were stopped; {out} is as it was", None) from None
-    print(f"environments: {distribution} distribution, seeds 0-{n - 1}; avoidance: {', '.join(modes)}")
+    print(f"environments: {distribution} distribution, seeds 0-{n - 1}; avoidance: {', '.join(modes)}"
+          + ("; controller: the SoftArmNav FMU (--engine c)" if engine == "c" else ""))
     print(format_summary(summary))
     print(f"{runs} runs, {summary['steps_total']} steps in {summary['wall_time_s']:.1f} s "
           f"with {workers} worker(s)")
