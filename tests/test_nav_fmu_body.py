@@ -26,7 +26,7 @@ A run within ``TOL`` must also reach the same goals at the same steps (``goals_r
 
 CI time: the 100 body-distribution seeds run with MFI (the bench's body environment) at the
 environment's own duration, and with EFP cut to ``EFP_DURATION_S`` (``SOFTARM_NAV_BODY_SEEDS``
-overrides the count); measured 60 s for the whole file on 2 shared cores (load ~2).
+overrides the count); measured 45 s for the whole file on 2 shared cores.
 """
 from __future__ import annotations
 
