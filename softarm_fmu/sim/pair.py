@@ -71,7 +71,7 @@ def _check_body_plant(f: FMUFile, mode: str) -> None:
     """Body mode needs the plant outputs phi, length and J_body of SoftArmNav's shape."""
     if mode != "body":
         return
-    missing = [n for n in nv.BODY_INPUTS if not f.has(n)]
+    missing = [n for n in nv.BODY_INPUTS if not f.has(n) or f.variable(n).causality != "output"]
     if missing:
         raise ParameterError(f"body avoidance needs the plant outputs {list(nv.BODY_INPUTS)}; FMU "
                              f"{f.path.name!r} lacks {missing}")
