@@ -296,7 +296,7 @@ def obstacle_gap(a: Any, b: Any) -> float:
 
 
 #: Golden-section iterations of the cheap stages of :func:`gap_at_least` (then the exact 60).
-GAP_STAGES: tuple[int, ...] = (0, 10)
+GAP_STAGES: tuple[int, ...] = (0, 6, 14)
 #: Slack of the lower bounds of :func:`gap_at_least` against rounding [m] (the bounds are ~1e-3).
 GAP_SLACK = 1e-9
 
@@ -304,12 +304,14 @@ GAP_SLACK = 1e-9
 def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     """``obstacle_gap(a, b) >= min_gap``, the same decision in every case, mostly without computing it.
 
-    Spheres: :func:`obstacle_gap` (one signed distance).  Two polytopes:
+    Any pair: the gap is at least ``|c_a - c_b| - R_a - R_b`` (bounding spheres) and at most
+    ``|c_a - c_b|`` less the radii of spheres (a centre is a point of its obstacle); between
+    the two: a sphere's :func:`obstacle_gap` (one signed distance), and for two polytopes:
 
-    1. bounding spheres: the gap is at least ``|c_a - c_b| - R_a - R_b``; and it is at
-       most the distance of one's centre (a point of it) to the other, or 0 where that is
+    1. the gap is at most the distance of one's centre to the other, or 0 where that is
        inside: below ``min_gap`` (less :data:`GAP_SLACK`) the full search, which converges
-       to the smallest distance of an edge to the other one within ~1e-13 m, is below it too;
+       to the smallest distance of an edge to the other one within ~1e-13 m, is below it too
+       (as for the centres' distance above);
     2. the same golden-section search as :func:`obstacle_gap`, stopped after
        ``k`` of its 60 iterations (:data:`GAP_STAGES`).  Its value ``U`` per edge is
        what the full search has after ``k`` iterations, computed by the same code on
@@ -323,13 +325,19 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     """
     from ..world.obstacles import Box, Rectangle, Sphere
 
-    if isinstance(a, Sphere) or isinstance(b, Sphere) or not (
-            isinstance(a, (Rectangle, Box)) and isinstance(b, (Rectangle, Box))):
+    if not (isinstance(a, (Sphere, Rectangle, Box)) and isinstance(b, (Sphere, Rectangle, Box))):
         return obstacle_gap(a, b) >= min_gap
-    centre = float(np.linalg.norm(a.center - b.center))
+    centre = math.dist(a.center.tolist(), b.center.tolist())
     if centre - a.bounding_radius - b.bounding_radius >= min_gap + GAP_SLACK:
         return True
-    # the full search ends within ~1e-13 m above max(that distance, 0) (it stays >= 0 along a plate)
+    spheres = isinstance(a, Sphere) + isinstance(b, Sphere)
+    # a centre is a point of its obstacle: the gap is at most the centres' distance (less the radii of
+    # spheres); for two polytopes the full search ends within ~1e-13 m above max(true gap, 0)
+    near = centre - (a.radius if isinstance(a, Sphere) else 0.0) - (b.radius if isinstance(b, Sphere) else 0.0)
+    if max(near, 0.0) < min_gap - GAP_SLACK:
+        return False
+    if spheres:
+        return obstacle_gap(a, b) >= min_gap
     if max(min(float(b.signed_distance(a.center)), float(a.signed_distance(b.center))), 0.0) < min_gap - GAP_SLACK:
         return False
     edges = [(q, *_edges(p)) for p, q in ((a, b), (b, a))]

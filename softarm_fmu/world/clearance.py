@@ -272,7 +272,10 @@ def _refine_triples(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats
     shorter than half the step before last, else a golden-section step into
     the larger part; steps are at least ``tol / 4`` long so that the bracket
     closes from both sides; a bracket that has not halved within three steps
-    takes a golden step.  Converged triples leave the working set.
+    takes a golden step.  A triple's result is taken when it has converged; converged
+    triples leave the working set once they are a quarter of it (until then they go on
+    stepping, unread: every operation is per element, so the others' values are the same
+    as with the set compacted at every step).
 
     Returns
     -------
@@ -284,16 +287,23 @@ def _refine_triples(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats
     e_prev = b - a  # step before last
     d_last = b - a
     w_mark = b - a  # bracket width at the last check (every 3rd step)
+    taken = np.zeros(x.size, dtype=bool)  # converged, result taken (working-set order)
+    n_taken = 0
     for it in range(max_iter):
-        keep = b - a > tol
-        if not keep.all():
-            done = ~keep
+        done = ~taken & ~(b - a > tol)
+        if done.any():
             x_out[idx[done]], f_out[idx[done]] = x[done], fx[done]
-            idx, a, x, b, fa, fx, fb, e_prev, d_last, w_mark, bx, by, kappa, cphi, sphi = (
-                v[keep] for v in (idx, a, x, b, fa, fx, fb, e_prev, d_last, w_mark,
-                                  bx, by, kappa, cphi, sphi))
-            if idx.size == 0:
+            taken |= done
+            n_taken += int(np.count_nonzero(done))
+            if n_taken == idx.size:
                 break
+            if 4 * n_taken >= idx.size:
+                keep = ~taken
+                idx, a, x, b, fa, fx, fb, e_prev, d_last, w_mark, bx, by, kappa, cphi, sphi = (
+                    v[keep] for v in (idx, a, x, b, fa, fx, fb, e_prev, d_last, w_mark,
+                                      bx, by, kappa, cphi, sphi))
+                taken = np.zeros(idx.size, dtype=bool)
+                n_taken = 0
         # safeguard: a bracket that did not halve in 3 steps takes a golden step
         force = np.zeros(idx.size, dtype=bool)
         if it % 3 == 2:
@@ -326,7 +336,7 @@ def _refine_triples(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats
         x = np.where(better, u, x)
         fx = np.where(better, fu, fx)
     else:
-        x_out[idx], f_out[idx] = x, fx
+        x_out[idx[~taken]], f_out[idx[~taken]] = x[~taken], fx[~taken]
     return x_out, f_out
 
 

@@ -36,6 +36,14 @@ def _vec3(x: ArrayLike, what: str) -> NDArray[np.float64]:
     return a
 
 
+def _cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``np.cross(a, b)`` of two 3-vectors: the same products and differences (each rounded once,
+    as numpy computes them), without numpy's general axis handling."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 class Obstacle:
     """Common interface of all obstacles (see the subclasses)."""
 
@@ -203,7 +211,7 @@ class Rectangle(Obstacle):
         if s.shape != (2,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
             raise ParameterError(f"rectangle size must be 2 positive numbers, got {self.size!r}")
         self.size = s
-        self.normal = np.cross(u, v)
+        self.normal = _cross3(u, v)
         self._h = (0.5 * float(s[0]), 0.5 * float(s[1]))
         self._cuv = tuple(float(x) for x in np.concatenate([self.center, u, v]))
 
