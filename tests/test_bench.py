@@ -420,3 +420,33 @@ def test_engine_c_refuses_a_mode_softarmnav_lacks(fmu_paths, monkeypatch) -> Non
 def test_engine_c_through_dask_is_refused(fmu_paths) -> None:
     with pytest.raises(ParameterError, match="not through Dask"):
         bench.run_bench([0], fmu_paths[2], progress=False, engine="c", dask=object(), nav_fmu="x.fmu")
+
+
+def test_cli_bench_engine_c(tmp_path: Path, fmu_paths, capsys, monkeypatch) -> None:
+    """``softarm bench --engine c`` writes the python engine's runs.csv (timings aside); body mode is
+    refused with one line while SoftArmNav lacks it (exit 2, nothing written)."""
+    from softarm_fmu.cli import main
+    import softarm_fmu.sim.pair as pair
+
+    orig = bench.generate
+    monkeypatch.setattr(bench, "generate", lambda seed, spec="paper", duration=None: orig(seed, spec, duration=1.0))
+    args = ["bench", "--seeds", "2", "--env", "mixed", "--avoidance", "tip"]
+    assert main([*args, "--out", str(tmp_path / "py")]) == 0
+    assert main([*args, "--engine", "c", "--out", str(tmp_path / "c")]) == 0
+    text = capsys.readouterr().out
+    assert "the SoftArmNav FMU (--engine c)" in text
+    volatile = {"wall_time_s", "steps_per_s"}
+    tables = []
+    for name in ("py", "c"):
+        with open(tmp_path / name / "runs.csv") as fh:
+            tables.append([{k: v for k, v in r.items() if k not in volatile} for r in csv.DictReader(fh)])
+    assert len(tables[0]) == 6 and tables[0] == tables[1]
+    assert json.loads((tmp_path / "c" / "summary.json").read_text())["engine"] == "c"
+
+    monkeypatch.setattr(pair, "nav_parameters", lambda gains, plant, goals, obstacles, q0, kind="mfi",
+                        clearance_radius=None: None)
+    out = tmp_path / "body"
+    assert main(["bench", "--seeds", "1", "--engine", "c", "--avoidance", "body", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--engine c with --avoidance body" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
