@@ -133,6 +133,9 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("scenario", help="built-in scenario name (fig5, fig6, fig7) or a TOML path")
         p.add_argument("--fmi", choices=["2", "3"], default="2")
         p.add_argument("--controller", choices=["mfi", "efp"], default="mfi")
+        p.add_argument("--avoidance", choices=["tip", "body"], default="tip",
+                       help="SoftArmNav's avoidance mode: the tip (the paper's, default) or the whole body "
+                            "(docs/body_avoidance.md; the plant's phi, length, J_body connected too)")
         _add_params(p)
         p.add_argument("--ideal", action="store_true", help="ideal actuators (all tau = 0)")
         p.add_argument("--out", required=True, help=f"the {ext} file to write")

@@ -148,3 +148,80 @@ def test_fmi3_archive_connects_arrays_and_runs(tmp_path, fmi: int, fmu_paths) ->
     ref = execute("fig5", "mfi", fmu=fmu_paths[3]).result
     o = run_ssp(p)
     np.testing.assert_array_equal(o.result.rec.x_tip, ref.rec.x_tip)
+
+
+def test_libcosim_starts_from_the_archives_state(tmp_path, fmu_paths) -> None:
+    """fig7 starts at 135 kPa (the FMU's default is 120 kPa): libcosim's SSP loader skips the
+    start of the output ``q``, run_libcosim sets it through libcosim, and the run is our Jacobi run."""
+    pytest.importorskip("libcosimpy")
+    ssp = export_ssp("fig7", tmp_path / "fig7.ssp", fmu=fmu_paths[2])
+    s = read_ssp(ssp)
+    assert s.system.component("plant").starts["q"][5] == 135000.0
+    ours = simulate_system(dataclasses.replace(s.system, algorithm="jacobi", stop_when_done=False))
+    lc = run_libcosim(ssp, record=("x_tip", "q"))
+    assert lc["q"][1][5] == pytest.approx(135000.0, abs=1e-6)  # q_cmd = q0: the pressure holds
+    assert lc["goals_reached_at"] == ours.goals_reached_at
+    n = ours.rec.n
+    assert np.max(np.abs(lc["x_tip"][1:n] - ours.rec.x_tip[1:n])) < 1e-9
+
+
+@pytest.fixture(scope="module")
+def fig7_body_ssp(tmp_path_factory, fmu_paths) -> Path:
+    d = tmp_path_factory.mktemp("ssp-body")
+    p = _cli("export-ssp", "fig7", "--avoidance", "body", "--out", str(d / "fig7-body.ssp"), cwd=d)
+    assert p.returncode == 0, p.stderr
+    return d / "fig7-body.ssp"
+
+
+def test_body_mode_archive_connects_the_body_outputs(fig7_body_ssp) -> None:
+    from fmpy.ssp.ssd import read_ssd
+
+    ssd = read_ssd(str(fig7_body_ssp), validate=True)
+    conns = {(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections}
+    assert len(conns) == 6 + 6 + 3 + 18 + 1 + 1 + 1 + 11 * 18  # tip mode's + phi, length, J_body
+    assert ("plant", "J_body[11,3,6]", "controller", "J_body[11,3,6]") in conns
+    assert ("plant", "phi", "controller", "phi") in conns
+    s = read_ssp(fig7_body_ssp)
+    assert int(s.system.component("controller").parameters["avoidance"]) == 1
+
+
+def test_body_mode_archive_runs_as_the_python_body_controller(fig7_body_ssp, fmu_paths) -> None:
+    ref = execute("fig7", "mfi", fmu=fmu_paths[2], avoidance="body").result
+    o = run_ssp(fig7_body_ssp).result
+    assert o.goals_reached_at == ref.goals_reached_at
+    assert o.rec.n == ref.rec.n
+    # SoftArmNav solves the body corrections with its own elimination / SVD: rounding, not bits
+    np.testing.assert_allclose(o.rec.x_tip[:o.rec.n], ref.rec.x_tip[:ref.rec.n], rtol=0, atol=1e-9)
+    assert np.isfinite(o.rec.channels["body_s"][:o.rec.n]).any()  # the body readings acted, recorded
+
+
+def test_body_mode_archive_in_libcosim_is_our_jacobi_run(fig7_body_ssp) -> None:
+    pytest.importorskip("libcosimpy")
+    s = read_ssp(fig7_body_ssp)
+    ours = simulate_system(dataclasses.replace(s.system, algorithm="jacobi", stop_when_done=False))
+    lc = run_libcosim(fig7_body_ssp)
+    assert lc["goals_reached_at"] == ours.goals_reached_at
+    n = ours.rec.n
+    assert np.max(np.abs(lc["x_tip"][1:n] - ours.rec.x_tip[1:n])) < 1e-9
+
+
+def test_body_mode_container_runs_as_the_python_body_controller(tmp_path, fmu_paths) -> None:
+    pytest.importorskip("fmu_manipulation_toolbox")
+    from softarm_fmu.sim.container import run_container
+
+    p = _cli("export-container", "fig5", "--avoidance", "body", "--out", str(tmp_path / "fig5-body.fmu"),
+             cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    ref = execute("fig5", "mfi", fmu=fmu_paths[2], avoidance="body").result
+    from softarm_fmu.world.scenario import load_scenario
+
+    c = run_container(tmp_path / "fig5-body.fmu", float(load_scenario("fig5").duration), ref.dt)
+    n = min(len(c["x_tip"]), ref.rec.n)
+    assert n == ref.rec.n
+    assert round(c["goal_time"][0] / ref.dt) == round(ref.goals_reached_at[0] / ref.dt)
+    np.testing.assert_allclose(c["x_tip"][1:n], ref.rec.x_tip[1:n], rtol=0, atol=1e-9)
+
+
+def test_body_mode_with_the_supply_is_refused(tmp_path) -> None:
+    p = _cli("export-ssp", "fig7", "--supply", "--avoidance", "body", "--out", str(tmp_path / "x.ssp"), cwd=tmp_path)
+    assert p.returncode == 2 and "--avoidance body" in p.stderr and len(p.stderr.strip().splitlines()) == 1

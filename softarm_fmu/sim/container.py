@@ -123,9 +123,11 @@ def _set_default_experiment(fmu: Path, system: System) -> None:
 
 def export_container(scenario: Any, out: str | Path, controller: str = "mfi",
                      params: Sequence[str] | Mapping[str, Any] | None = None, ideal: bool = False,
-                     fmu: str | Path | None = None, nav_fmu: str | Path | None = None) -> Path:
-    """The scenario's closed loop (SoftArmNav + SoftArm, FMI 2.0) as one container FMU at ``out``."""
-    system, _, _ = nav_loop(scenario, controller, 2, params, ideal, fmu, nav_fmu)
+                     fmu: str | Path | None = None, nav_fmu: str | Path | None = None,
+                     avoidance: str = "tip") -> Path:
+    """The scenario's closed loop (SoftArmNav + SoftArm, FMI 2.0) as one container FMU at ``out``
+    (``avoidance="body"``: SoftArmNav in whole-body avoidance mode)."""
+    system, _, _ = nav_loop(scenario, controller, 2, params, ideal, fmu, nav_fmu, avoidance=avoidance)
     return build_container(system, out)
 
 
@@ -153,7 +155,7 @@ def cli_export_container(args: Any) -> int:
     if str(getattr(args, "fmi", "2")) != "2":
         raise ContainerError("--fmi 3: the container embeds the FMI 2.0 FMUs (its interface is FMI 2.0)")
     print(export_container(args.scenario, out, args.controller, getattr(args, "param", None),
-                           bool(getattr(args, "ideal", False))))
+                           bool(getattr(args, "ideal", False)), avoidance=getattr(args, "avoidance", "tip")))
     return 0
 
 

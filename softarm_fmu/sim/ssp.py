@@ -223,9 +223,13 @@ def _fmu(c: Any) -> FMUFile:
 
 def export_ssp(scenario: Any, out: str | Path, controller: str = "mfi", fmi: int | str = 2,
                params: Sequence[str] | Mapping[str, Any] | None = None, ideal: bool = False,
-               fmu: str | Path | None = None, nav_fmu: str | Path | None = None) -> Path:
-    """The scenario's closed loop (SoftArmNav + SoftArm) as an SSP archive; see the module docstring."""
-    system, sc, _ = nav_loop(scenario, controller, fmi, params, ideal, fmu, nav_fmu)
+               fmu: str | Path | None = None, nav_fmu: str | Path | None = None, avoidance: str = "tip") -> Path:
+    """The scenario's closed loop (SoftArmNav + SoftArm) as an SSP archive; see the module docstring.
+
+    ``avoidance="body"``: SoftArmNav in whole-body avoidance mode, the plant's ``phi``, ``length``
+    and ``J_body`` connected too (:func:`~softarm_fmu.sim.system.nav_loop`).
+    """
+    system, sc, _ = nav_loop(scenario, controller, fmi, params, ideal, fmu, nav_fmu, avoidance=avoidance)
     return write_ssp(system, sc, out)
 
 
@@ -441,6 +445,12 @@ def run_libcosim(path: str | Path, *, record: Sequence[str] = ("x_tip",)) -> dic
     controller's goal times, the number of steps and the wall time of the stepping.
     libcosim's fixed-step algorithm steps all components at once and passes the outputs
     after the step (Jacobi).
+
+    libcosim's SSP loader applies a parameter set to parameters and inputs only: the start
+    of a state output (the plant's ``q``, ``initial="exact"``) it skips with the warning
+    "Non-input causality for variable plant:q[1]".  Those starts (the archive's, as
+    :func:`read_ssp` gives them) are applied here through libcosim's own initial-value API
+    (``CosimExecution.real_initial_value``), so the run starts from the archive's state.
     """
     import time
 
@@ -458,6 +468,9 @@ def run_libcosim(path: str | Path, *, record: Sequence[str] = ("x_tip",)) -> dic
         obs = CosimObserver.create_last_value()
         ex.add_observer(obs)
         idx = {n: ex.slave_index_from_instance_name(n) for n in (c.name for c in s.system.components)}
+        for c in s.system.components:
+            if isinstance(c, FMUComponent):
+                _initial_states(ex, idx[c.name], c)
         pidx = idx[s.system.primary]
         vrs = {_str(v.name): v.reference for v in ex.slave_variables(pidx)}
         rec_vrs = {n: [vrs[x] for x in _connector_names(_fmu(s.system.component(s.system.primary)), n)] for n in record}
@@ -485,6 +498,21 @@ def run_libcosim(path: str | Path, *, record: Sequence[str] = ("x_tip",)) -> dic
             shutil.rmtree(s.folder, ignore_errors=True)
 
 
+def _initial_states(ex: Any, slave: int, c: FMUComponent) -> None:
+    """The component's start values of non-input, non-parameter variables, set in libcosim."""
+    f = _fmu(c)
+    names = None
+    for base, values in c.starts.items():
+        ref = f.variable(base)
+        if ref.causality in ("input", "parameter"):
+            continue  # libcosim's loader has applied these
+        if names is None:
+            names = {_str(v.name): v.reference for v in ex.slave_variables(slave)}
+        for name, v in zip(_connector_names(f, base), np.asarray(values, dtype=float).reshape(-1)):
+            if not ex.real_initial_value(slave, names[name], float(v)):
+                raise SSPError(f"libcosim refused the start value {c.name}.{name} = {v!r}")
+
+
 def _str(b: Any) -> str:
     return b.decode() if isinstance(b, bytes) else str(b)
 
@@ -498,6 +526,10 @@ def cli_export_ssp(args: Any) -> int:
     if getattr(args, "supply", False) or getattr(args, "system", None):
         from .supply import load_system_file, supply_loop
 
+        if getattr(args, "avoidance", "tip") != "tip":
+            raise SSPError("--avoidance body with --supply / --system: the supply loop is built in tip mode; "
+                           "export the two-FMU loop (without --supply) for body mode")
+
         if getattr(args, "system", None):
             system, sc, _ = load_system_file(args.system, fmi=int(args.fmi))
         else:
@@ -508,7 +540,7 @@ def cli_export_ssp(args: Any) -> int:
         print(write_ssp(system, sc, out))
         return 0
     p = export_ssp(args.scenario, out, args.controller, int(args.fmi), getattr(args, "param", None),
-                   bool(getattr(args, "ideal", False)))
+                   bool(getattr(args, "ideal", False)), avoidance=getattr(args, "avoidance", "tip"))
     print(p)
     return 0
 

@@ -829,10 +829,11 @@ def closed_loop(scenario: Any, controller: str = "mfi", fmi: int | str = 2,
                 params: Sequence[str] | Mapping[str, Any] | None = None, ideal: bool = False,
                 fmu: str | Path | FMUFile | None = None, *, algorithm: str = "gauss-seidel",
                 make_controller: Callable[[PlantInfo], Any] | None = None,
-                stop_when_done: bool = True) -> tuple[System, Any, Any]:
+                stop_when_done: bool = True, avoidance: str = "tip") -> tuple[System, Any, Any]:
     """The scenario's closed loop as a :class:`System`: ``controller`` (Python) then ``plant`` (FMU).
 
-    The same run as :func:`softarm_fmu.sim.run.execute` (same parameters).  Returns
+    The same run as :func:`softarm_fmu.sim.run.execute` (same parameters; ``avoidance`` is
+    the default controller's mode, ignored with ``make_controller``).  Returns
     ``(system, scenario, gains)``.
     """
     from .run import _default_controller_factory, resolve_inputs
@@ -840,7 +841,7 @@ def closed_loop(scenario: Any, controller: str = "mfi", fmi: int | str = 2,
     ri = resolve_inputs(scenario, params, fmu, fmi, ideal)
     sc, gains, f, plant_params = ri.scenario, ri.gains, ri.fmu, ri.plant_params
     q0 = [float(x) for x in np.asarray(sc.q_start, dtype=float).reshape(-1)]
-    factory = make_controller or _default_controller_factory(controller, gains, sc)
+    factory = make_controller or _default_controller_factory(controller, gains, sc, avoidance)
     comps = [
         PythonComponent("controller", factory),
         FMUComponent("plant", f, parameters=plant_params, starts={"q": q0, "q_cmd": q0},
@@ -864,15 +865,19 @@ def controller_inputs(factory: Callable[[PlantInfo], Any], f: FMUFile,
 def nav_loop(scenario: Any, controller: str = "mfi", fmi: int | str = 2,
              params: Sequence[str] | Mapping[str, Any] | None = None, ideal: bool = False,
              fmu: str | Path | FMUFile | None = None, nav_fmu: str | Path | FMUFile | None = None, *,
-             algorithm: str = "gauss-seidel", stop_when_done: bool = True) -> tuple[System, Any, Any]:
+             algorithm: str = "gauss-seidel", stop_when_done: bool = True,
+             avoidance: str = "tip") -> tuple[System, Any, Any]:
     """The scenario's closed loop of two FMUs: ``controller`` (SoftArmNav) then ``plant`` (SoftArm).
 
     The controller's parameters are :func:`softarm_fmu.sim.pair.nav_parameters` of the
     scenario, the gains (``params``) and the plant's values (its start values with the
     ``plant.`` overrides); more goals or obstacles than SoftArmNav holds is a
     :class:`~softarm_fmu.errors.ParameterError` naming the count and the capacity.
+    ``avoidance="body"``: whole-body avoidance (docs/body_avoidance.md); the plant's ``phi``,
+    ``length`` and ``J_body`` are connected too and the controller's ``body_point``, ``body_s``
+    recorded.
     """
-    from .pair import PLANT_OUTPUTS, nav_parameters
+    from .pair import nav_parameters, plant_outputs
     from .run import resolve_inputs
 
     ri = resolve_inputs(scenario, params, fmu, fmi, False)
@@ -888,15 +893,20 @@ def nav_loop(scenario: Any, controller: str = "mfi", fmi: int | str = 2,
     plant_params.update(plant)
     q0 = [float(x) for x in np.asarray(sc.q_start, dtype=float).reshape(-1)]
     info = plant_values(f, plant_params)
-    nav = nav_parameters(gains, info, sc.goals, sc.obstacles, q0, kind=controller)
+    reads = plant_outputs(avoidance)
+    nav = nav_parameters(gains, info, sc.goals, sc.obstacles, q0, kind=controller, avoidance=avoidance)
+    record = {"xdot": "xdot", "r_o": "r_o"}
+    if avoidance == "body":
+        record.update(body_point="body_point", body_s="body_s")
     comps = [
         FMUComponent("controller", nf, parameters=nav, done="done", goal_times="goal_time", n_goals="n_goals",
-                     record={"xdot": "xdot", "r_o": "r_o"}),
+                     record=record),
         FMUComponent("plant", f, parameters=plant_params, starts={"q": q0, "q_cmd": q0}, setpoints={"q": "q_cmd"}),
     ]
     conns = [connect("controller.q_cmd", "plant.q_cmd")] + [connect(f"plant.{n}", f"controller.{n}")
-                                                             for n in PLANT_OUTPUTS]
-    system = System(f"{sc.name}-{controller}", comps, conns, float(gains.dt), float(sc.duration),
+                                                             for n in reads]
+    name = f"{sc.name}-{controller}" + ("-body" if avoidance == "body" else "")
+    system = System(name, comps, conns, float(gains.dt), float(sc.duration),
                     algorithm=algorithm, stop_when_done=stop_when_done)
     return system, sc, gains
 

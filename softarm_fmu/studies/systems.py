@@ -1,7 +1,7 @@
 """The closed loop through every engine: agreement with the Python closed loop (docs/systems.md).
 
 ``python -m softarm_fmu.studies.systems --out docs/systems.md`` runs fig5, fig6 and fig7
-(MFI, default actuators, FMI 2.0) through
+(MFI, default actuators, FMI 2.0), in tip and in whole-body avoidance mode, through
 
 * the existing master with the Python controller (the reference, :func:`sim.run.execute`);
 * the system master with the Python controller (:func:`sim.system.closed_loop`);
@@ -28,6 +28,8 @@ __all__ = ["engine_rows", "engines_table", "COMMAND"]
 
 COMMAND = "python -m softarm_fmu.studies.systems --out docs/systems.md"
 SCENARIOS = ("fig5", "fig6", "fig7")
+#: Avoidance modes of the table: the tip (the paper's) and the whole body (docs/body_avoidance.md).
+MODES = ("tip", "body")
 
 
 def _steps(times: Sequence[float | None] | None, dt: float) -> list[int | None]:
@@ -40,27 +42,27 @@ def _dev(x: np.ndarray, ref: np.ndarray) -> float:
     return float(np.max(d))
 
 
-def engine_rows(scenario: str, workdir: Path) -> list[dict[str, Any]]:
-    """One row per engine for ``scenario`` (MFI, FMI 2.0)."""
+def engine_rows(scenario: str, workdir: Path, avoidance: str = "tip") -> list[dict[str, Any]]:
+    """One row per engine for ``scenario`` (MFI, FMI 2.0) in ``avoidance`` mode."""
     from ..sim.container import build_container, run_container
     from ..sim.run import execute
     from ..sim.ssp import read_ssp, run_libcosim, run_ssp, write_ssp
     from ..sim.system import closed_loop, nav_loop, simulate_system
 
-    ref = execute(scenario, "mfi", fmi=2).result
+    ref = execute(scenario, "mfi", fmi=2, avoidance=avoidance).result
     dt = ref.dt
     rows = [{"engine": "existing master + Python controller (reference)", "algorithm": "Gauss-Seidel",
              "goals": _steps(ref.goals_reached_at, dt), "dev": 0.0}]
-    s, _, _ = closed_loop(scenario, "mfi", 2)
+    s, _, _ = closed_loop(scenario, "mfi", 2, avoidance=avoidance)
     r = simulate_system(s)
     rows.append({"engine": "system master + Python controller", "algorithm": "Gauss-Seidel",
                  "goals": _steps(r.goals_reached_at, dt), "dev": _dev(r.rec.x_tip, ref.rec.x_tip)})
-    system, sc, _ = nav_loop(scenario, "mfi", 2)
-    ssp = write_ssp(system, sc, workdir / f"{scenario}.ssp")
+    system, sc, _ = nav_loop(scenario, "mfi", 2, avoidance=avoidance)
+    ssp = write_ssp(system, sc, workdir / f"{scenario}-{avoidance}.ssp")
     o = run_ssp(ssp)
     rows.append({"engine": "system master + SoftArmNav (`softarm run FILE.ssp`)", "algorithm": "Gauss-Seidel",
                  "goals": _steps(o.result.goals_reached_at, dt), "dev": _dev(o.result.rec.x_tip, ref.rec.x_tip)})
-    cont = build_container(system, workdir / f"{scenario}-container.fmu")
+    cont = build_container(system, workdir / f"{scenario}-{avoidance}-container.fmu")
     c = run_container(cont, float(sc.duration), dt)
     ng = len(sc.goals)
     rows.append({"engine": "container FMU in fmpy (`softarm export-container`)", "algorithm": "sequential",
@@ -76,6 +78,7 @@ def engine_rows(scenario: str, workdir: Path) -> list[dict[str, Any]]:
                  "vs_libcosim": _dev(lc["x_tip"], rj.rec.x_tip)})
     for row in rows:
         row["scenario"] = scenario
+        row["avoidance"] = avoidance
         row["same"] = row["goals"] == rows[0]["goals"]
     return rows
 
@@ -84,20 +87,22 @@ def _fmt_dev(x: float) -> str:
     return "0" if x == 0.0 else f"{x:.1e}"
 
 
-def engines_table(scenarios: Sequence[str] = SCENARIOS) -> str:
-    """The markdown table of every scenario and engine."""
-    lines = ["| scenario | engine | algorithm | goals reached at step | same steps | max \\|Δx_tip\\| [m] |",
-             "| --- | --- | --- | --- | --- | --- |"]
+def engines_table(scenarios: Sequence[str] = SCENARIOS, modes: Sequence[str] = MODES) -> str:
+    """The markdown table of every avoidance mode, scenario and engine."""
+    lines = ["| avoidance | scenario | engine | algorithm | goals reached at step | same steps | "
+             "max \\|Δx_tip\\| [m] |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
     notes = []
     with tempfile.TemporaryDirectory(prefix="softarm-engines-") as tmp:
-        for scn in scenarios:
-            for r in engine_rows(scn, Path(tmp)):
-                g = ", ".join("—" if x is None else str(x) for x in r["goals"])
-                lines.append(f"| {scn} | {r['engine']} | {r['algorithm']} | {g} | {'yes' if r['same'] else 'no'} | "
-                             f"{_fmt_dev(r['dev'])} |")
-                if "vs_libcosim" in r:
-                    notes.append(f"{scn}: libcosim vs the system master's Jacobi run: max |Δx_tip| = "
-                                 f"{_fmt_dev(r['vs_libcosim'])} m")
+        for mode in modes:
+            for scn in scenarios:
+                for r in engine_rows(scn, Path(tmp), mode):
+                    g = ", ".join("—" if x is None else str(x) for x in r["goals"])
+                    lines.append(f"| {mode} | {scn} | {r['engine']} | {r['algorithm']} | {g} | "
+                                 f"{'yes' if r['same'] else 'no'} | {_fmt_dev(r['dev'])} |")
+                    if "vs_libcosim" in r:
+                        notes.append(f"{mode}, {scn}: libcosim vs the system master's Jacobi run: max |Δx_tip| = "
+                                     f"{_fmt_dev(r['vs_libcosim'])} m")
     return "\n".join(lines) + "\n\n" + "\n".join(f"* {n}" for n in notes) + "\n"
 
 
