@@ -115,6 +115,8 @@ def parser() -> argparse.ArgumentParser:
                         "list, or one value; repeatable")
     p.add_argument("--duration", type=float, default=None, help="simulated time per run [s] (default: the scene's)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    p.add_argument("--engine", choices=["python", "c"], default="python",
+                   help="closed loop: the Python controller (default) or the controller FMU SoftArmNav (c)")
     _add_dask(p)
     p.add_argument("--out", default=None, help="output folder (default: out/sweep)")
     p.add_argument("--no-plots", action="store_true", help="skip the heat maps")

@@ -230,3 +230,22 @@ def test_a_rerun_replaces_the_folder_as_a_whole(tmp_path) -> None:
     assert (out / "success_rate.png").exists()
     assert main(["sweep", "fig5", "--param", "K_v=40", "--out", str(out)]) == 0  # one cell: no heat map
     assert not (out / "success_rate.png").exists() and (out / "cells.csv").exists()
+
+
+def test_engine_c_gives_the_python_rows(fmu_paths) -> None:
+    """``--engine c`` (SoftArmNav in place of the Python controller): the same rows, the swept
+    gains reaching the controller FMU (a 2-cell grid that changes the outcome's timing)."""
+    import os
+
+    from softarm_fmu.fmu.nav_build import build_nav_fmu
+
+    nav = build_nav_fmu(2, os.environ.get("SOFTARM_TEST_FMU_DIR") or None)
+    axes = sweep.parse_axes(["v_d=0.02,0.04", "K_P=6"])
+    kw = dict(env="mixed", seeds=2, duration=6.0, progress=False)
+    py = sweep.run_sweep(axes, fmu_paths[2], **kw)
+    c = sweep.run_sweep(axes, fmu_paths[2], engine="c", nav_fmu=nav, **kw)
+    strip = [[{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows] for rows in (py, c)]
+    assert len(py) == 4 and strip[0] == strip[1]
+    assert py[0]["final_error_m"] != py[2]["final_error_m"]  # the cells differ
+    with pytest.raises(ParameterError, match="not through Dask"):
+        sweep.run_sweep(axes, fmu_paths[2], engine="c", nav_fmu=nav, dask=object(), **kw)

@@ -52,6 +52,7 @@ __all__ = [
     "ENGINES",
     "FAILURE_CAUSES",
     "check_engine",
+    "nav_factory",
     "REFERENCE",
 ]
 
@@ -139,21 +140,22 @@ def check_engine(engine: str, modes: Sequence[str] = ("tip",)) -> None:
                                  f"use --engine python or --avoidance tip")
 
 
-def _nav_factory(sc: Any, kind: str, avoidance: str) -> tuple[Any, list[Any]]:
-    """``make_controller`` of :func:`~softarm_fmu.sim.run.execute` running SoftArmNav (the worker's
-    ``nav`` FMU) configured as the Python controller would be, and the list of the instances made
-    (to close)."""
+def nav_factory(nav: Any, params: Sequence[str], sc: Any, kind: str,
+                avoidance: str = "tip") -> tuple[Any, list[Any]]:
+    """``make_controller`` of :func:`~softarm_fmu.sim.run.execute` running the SoftArmNav FMU ``nav``
+    configured as the Python controller of ``execute(sc, kind, params=params, avoidance=avoidance)``
+    (the gains of ``params``, the plant's values, the scene's goals and obstacles), and the list
+    of the instances it made (close them after the run)."""
     from ..controller.gains import gains_from_overrides
     from ..sim.pair import NavFMUController, nav_parameters
     from ..sim.run import parse_params
 
-    gains = gains_from_overrides(parse_params(list(_WORKER["params"]))[0])
+    gains = gains_from_overrides(parse_params(list(params))[0])
     made: list[Any] = []
-    extra = {"avoidance": avoidance} if avoidance != "tip" else {}
+    extra = {"avoidance": avoidance} if avoidance != "tip" else {}  # tip: any nav_parameters
 
     def make(plant: Any) -> Any:
-        c = NavFMUController(_WORKER["nav"], nav_parameters(gains, plant, sc.goals, sc.obstacles, sc.q_start,
-                                                            kind, **extra))
+        c = NavFMUController(nav, nav_parameters(gains, plant, sc.goals, sc.obstacles, sc.q_start, kind, **extra))
         made.append(c)
         return c
 
@@ -360,7 +362,7 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
     try:
         if engine == "c":
             check_engine(engine, (avoidance,))
-            make, made = _nav_factory(sc, kind, avoidance)
+            make, made = nav_factory(_WORKER["nav"], _WORKER["params"], sc, kind, avoidance)
             outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"], avoidance=avoidance,
                               make_controller=make)
         else:

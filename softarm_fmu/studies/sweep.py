@@ -213,15 +213,19 @@ class SweepTask:
     seed: int | None = None
     duration: float | None = None
     kinds: tuple[str, ...] = field(default=())
+    engine: str = "python"
 
 
 _STATE: dict[str, Any] = {}
 
 
 def _init(fmu_path: str, params: list) -> None:
+    """Load the plant FMU; ``params`` ``[nav_path]``: the SoftArmNav FMU of ``--engine c`` too."""
     from ..fmi import load_fmu
 
     _STATE["fmu"] = load_fmu(fmu_path)
+    if params:
+        _STATE["nav"] = load_fmu(params[0])
 
 
 def _scene(task: SweepTask) -> tuple[Any, tuple[str, ...]]:
@@ -248,13 +252,19 @@ def run_sweep_one(task: SweepTask) -> dict[str, Any]:
 
     from ..evaluation.metrics import STALL_TIME_S
     from ..sim.run import execute
-    from .bench import collision_details, failure_cause
+    from .bench import collision_details, failure_cause, nav_factory
 
     sc, kinds = _scene(task)
     row = _head(task, sc.name)
     outcome = None
+    made: list[Any] = []
     try:
-        outcome = execute(sc, task.controller, fmu=_STATE["fmu"], params=list(task.params))
+        if task.engine == "c":  # the controller FMU SoftArmNav in place of the Python controller
+            make, made = nav_factory(_STATE["nav"], task.params, sc, task.controller)
+            outcome = execute(sc, task.controller, fmu=_STATE["fmu"], params=list(task.params),
+                              make_controller=make)
+        else:
+            outcome = execute(sc, task.controller, fmu=_STATE["fmu"], params=list(task.params))
         m = dict(outcome.metrics)
     except SoftArmError as exc:
         outcome = getattr(exc, "partial", None)
@@ -263,6 +273,9 @@ def run_sweep_one(task: SweepTask) -> dict[str, Any]:
             outcome = None
         m["error"] = error_message(exc)
         m["success"] = False
+    finally:
+        for c in made:
+            c.close()
     row.update({k: m.get(k) for k in RUN_COLUMNS if k in m and k not in row})
     row["error"] = m.get("error")
     row["collision"] = m.get("collision")
@@ -291,27 +304,35 @@ def sweep_error_row(task: SweepTask, exc: BaseException) -> dict[str, Any]:
 
 
 def make_tasks(axes: Sequence[Axis], controller: str, scenario: Any = None, env: str | None = None,
-               seeds: int = 1, duration: float | None = None) -> list[SweepTask]:
+               seeds: int = 1, duration: float | None = None, engine: str = "python") -> list[SweepTask]:
     """Every cell on every scene (cell-major)."""
     tasks = []
     for i, cell in enumerate(grid(axes)):
         cols = tuple((a.name, a.column(cell[a.name])) for a in axes)
         params = tuple(f"{a.name}={cell[a.name]}" for a in axes)
         if env is not None:
-            tasks += [SweepTask(i, cols, params, controller, env=env, seed=s, duration=duration)
+            tasks += [SweepTask(i, cols, params, controller, env=env, seed=s, duration=duration, engine=engine)
                       for s in range(int(seeds))]
         else:
-            tasks.append(SweepTask(i, cols, params, controller, scenario=scenario, duration=duration))
+            tasks.append(SweepTask(i, cols, params, controller, scenario=scenario, duration=duration,
+                                   engine=engine))
     return tasks
 
 
 def run_sweep(axes: Sequence[Axis], fmu: str | Path, *, controller: str = "mfi", scenario: Any = None,
               env: str | None = None, seeds: int = 1, duration: float | None = None, workers: int = 1,
-              dask: DaskOptions | None = None, progress: bool = True) -> list[dict[str, Any]]:
+              dask: DaskOptions | None = None, progress: bool = True, engine: str = "python",
+              nav_fmu: str | Path | None = None) -> list[dict[str, Any]]:
     """Run the sweep; one row per (cell, scene), in cell then scene order.
 
     ``scenario`` (a name, TOML path or Scenario) or ``env`` (a distribution, with ``seeds``).
+    ``engine`` ``"c"``: the controller FMU SoftArmNav (``nav_fmu``, default the built one of the
+    plant's FMI version) in place of the Python controller, as ``softarm bench --engine c``
+    (:func:`softarm_fmu.studies.bench.run_bench`); not through Dask.
     """
+    from .bench import check_engine, default_nav_fmu
+
+    check_engine(engine)
     if (scenario is None) == (env is None):
         raise ParameterError("a sweep needs a scenario or --env NAME, not both")
     if env is not None:
@@ -326,9 +347,15 @@ def run_sweep(axes: Sequence[Axis], fmu: str | Path, *, controller: str = "mfi",
         scenario = load_scenario(scenario)
     if controller not in ("mfi", "efp"):
         raise ParameterError(f"controller {controller!r} is not one of 'mfi', 'efp'")
-    tasks = make_tasks(axes, controller, scenario, env, seeds, duration)
-    return run_tasks(run_sweep_one, tasks, fmu, (), init=_init, error_row=sweep_error_row, workers=workers,
-                     dask=dask, progress=progress, desc="sweep")
+    init_params: tuple[str, ...] = ()
+    if engine == "c":
+        if dask is not None:
+            raise ParameterError("--engine c runs in this process or a --workers pool, not through Dask "
+                                 "(the Dask workers receive the plant FMU only)")
+        init_params = (str(nav_fmu) if nav_fmu is not None else str(default_nav_fmu(fmu)),)
+    tasks = make_tasks(axes, controller, scenario, env, seeds, duration, engine)
+    return run_tasks(run_sweep_one, tasks, fmu, init_params, init=_init, error_row=sweep_error_row,
+                     workers=workers, dask=dask, progress=progress, desc="sweep")
 
 
 def summarise_cells(rows: Sequence[dict[str, Any]], axes: Sequence[Axis]) -> list[dict[str, Any]]:
@@ -568,13 +595,23 @@ def cli_sweep(args: argparse.Namespace) -> int:
     out = check_out_dir(Path(args.out) if getattr(args, "out", None) else Path("out") / "sweep",
                         allowed=SWEEP_FILES)  # before any run: a bad --out costs nothing
     t0 = time.perf_counter()
+    engine = str(getattr(args, "engine", None) or "python")
+    nav = None
+    if engine == "c":
+        from ..fmu.nav_build import build_nav_fmu
+        from .bench import check_engine
+
+        check_engine(engine)
+        if dask is not None:
+            raise ParameterError("--engine c runs in this process or a --workers pool, not through Dask")
+        nav = build_nav_fmu(fmi)
     rows = run_sweep(axes, fmu, controller=str(args.controller), scenario=scenario, env=env, seeds=seeds,
-                     duration=duration, workers=workers, dask=dask, progress=True)
+                     duration=duration, workers=workers, dask=dask, progress=True, engine=engine, nav_fmu=nav)
     wall = time.perf_counter() - t0
     executor = ("dask " + (dask.scheduler or f"LocalCluster({dask.workers})") if dask is not None
                 else ("serial" if workers == 1 else f"{workers} processes"))
     meta = {"scene": scenario, "env": env, "seeds": seeds if env else None, "controller": str(args.controller),
-            "fmi": fmi, "duration": duration, "executor": executor, "wall_time_s": wall}
+            "fmi": fmi, "duration": duration, "executor": executor, "engine": engine, "wall_time_s": wall}
     with staged_dir(out) as stage:  # the old complete result or the new one, never a mix
         res = write_sweep(rows, axes, stage, plots=not getattr(args, "no_plots", False), meta=meta)
     res["files"] = [out / Path(f).name for f in res["files"]]
