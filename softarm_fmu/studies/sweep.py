@@ -230,9 +230,9 @@ def _init(fmu_path: str, params: list) -> None:
 
 def _scene(task: SweepTask) -> tuple[Any, tuple[str, ...]]:
     if task.env is not None:
-        from ..evaluation.environments import generate
+        from .bench import _environment  # once per (seed, distribution, duration) per process, not per cell
 
-        e = generate(int(task.seed or 0), task.env, duration=task.duration)
+        e = _environment(int(task.seed or 0), task.env, task.duration)
         return e.scenario, tuple(e.kinds)
     sc = task.scenario
     if task.duration is not None:
