@@ -59,20 +59,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
     ap.add_argument("--extrapolate-to", type=int, default=None, metavar="N",
                     help="also print the wall times scaled linearly to N seeds")
+    ap.add_argument("--fmu", default=None, help="this plant FMU instead of the built one")
+    ap.add_argument("--nav-fmu", default=None, help="this SoftArmNav FMU instead of the built one")
     ap.add_argument("--json", default=None, help="write the numbers to this file")
     args = ap.parse_args(argv)
 
     from softarm_fmu.fmu.build import build_fmu
     from softarm_fmu.studies import bench
 
-    fmu = build_fmu(args.fmi)
+    fmu = args.fmu or build_fmu(args.fmi)
     engines = [e.strip() for e in args.engines.split(",") if e.strip()]
     nav = None
     if "c" in engines:
         from softarm_fmu.fmu.nav_build import build_nav_fmu
 
         bench.check_engine("c", (args.avoidance,))
-        nav = build_nav_fmu(args.fmi)
+        nav = args.nav_fmu or build_nav_fmu(args.fmi)
     ctrls = [*bench.CONTROLLERS, bench.REFERENCE]
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(f"bench throughput: {args.seeds} seeds ({seeds.start}-{seeds.stop - 1}, {args.env}, {args.avoidance} "
@@ -97,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     for engine in engines:
         # 1. the same scenes alone, in this process (environments generated before the timing)
         alone_seeds = list(seeds)[: args.alone]
-        bench._init_worker(str(fmu), [], None if nav is None else str(nav))
+        bench._init_worker(str(fmu), [], *([] if nav is None else [str(nav)]))
         for s in alone_seeds:
             bench._environment(s, args.env)
         bench.run_one((alone_seeds[0], ctrls[0], 2.0, args.env, args.avoidance, engine))  # warm-up: first loads

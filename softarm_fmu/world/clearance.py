@@ -305,33 +305,39 @@ def _refine_triples(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats
                 taken = np.zeros(idx.size, dtype=bool)
                 n_taken = 0
         # safeguard: a bracket that did not halve in 3 steps takes a golden step
-        force = np.zeros(idx.size, dtype=bool)
+        force = None
         if it % 3 == 2:
             force = (b - a) > 0.5 * w_mark
             w_mark = b - a
-        xa, xb = x - a, x - b
-        num = xa * xa * (fx - fb) - xb * xb * (fx - fa)
-        den = 2.0 * (xa * (fx - fb) - xb * (fx - fa))
+        # each difference once (the same values as written out at every use)
+        xa, xb, bx_ = x - a, x - b, b - x
+        dfb, dfa = fx - fb, fx - fa
+        num = xa * xa * dfb - xb * xb * dfa
+        den = 2.0 * (xa * dfb - xb * dfa)
         with np.errstate(divide="ignore", invalid="ignore"):
             step = -num / den
-        right = (b - x) >= (x - a)
+        right = bx_ >= xa
         u_par = x + step
-        use_par = (~force & np.isfinite(step) & (np.abs(step) < 0.5 * np.abs(e_prev))
+        use_par = (np.isfinite(step) & (np.abs(step) < 0.5 * np.abs(e_prev))
                    & (u_par > a + delta) & (u_par < b - delta))
-        step = np.where(use_par, step, np.where(right, _GOLD * (b - x), -_GOLD * (x - a)))
+        if force is not None:
+            use_par &= ~force
+        step = np.where(use_par, step, np.where(right, _GOLD * bx_, -_GOLD * xa))
         step = np.where(np.abs(step) < delta, np.where(right, delta, -delta), step)
-        e_prev = np.where(use_par, d_last, np.where(right, b - x, x - a))
+        e_prev = np.where(use_par, d_last, np.where(right, bx_, xa))
         d_last = step
         u = x + step
         fu = f(*_arc_xyz(bx, by, kappa, cphi, sphi, u))
         better = fu < fx
         hi = u > x
         # better: (x, u, b) or (a, u, x); worse: (a, x, u) or (u, x, b)
-        to_a = np.where(better, hi, ~hi)      # the bracket's left end moves
-        a_new = np.where(to_a, np.where(better, x, u), a)
-        fa = np.where(to_a, np.where(better, fx, fu), fa)
-        b = np.where(~to_a, np.where(better, x, u), b)
-        fb = np.where(~to_a, np.where(better, fx, fu), fb)
+        to_a = better == hi      # the bracket's left end moves
+        to_b = ~to_a
+        moved, f_moved = np.where(better, x, u), np.where(better, fx, fu)
+        a_new = np.where(to_a, moved, a)
+        fa = np.where(to_a, f_moved, fa)
+        b = np.where(to_b, moved, b)
+        fb = np.where(to_b, f_moved, fb)
         a = a_new
         x = np.where(better, u, x)
         fx = np.where(better, fu, fx)
