@@ -222,11 +222,37 @@ static cs_status exit_init(cs_instance *in, const char *fn)
     return CS_OK;
 }
 
+/* Every computed output of the step finite (no NaN / Inf passed on): else an error naming the first one,
+ * and the outputs keep the previous step's values. */
+static int outputs_finite(cs_instance *in, const char *fn, double t)
+{
+    const nav_state *st = &DATA(in)->st;
+    static const char *const names[] = {"q_cmd", "xdot", "r_o", "body_point"};
+    const double *vals[] = {st->q_cmd, st->xdot, st->r_o, st->body_point};
+    const int sizes[] = {6, 3, 3, st->has_body ? 3 : 0};
+    const int body = DATA(in)->cfg.avoidance == NAV_AVOID_BODY;
+    int i, j;
+    for (i = 0; i < 4; ++i)
+        for (j = 0; j < sizes[i]; ++j)
+            if (!isfinite(vals[i][j])) {
+                cs_fail(in, "%s: the controller's output %s[%d] = %g computed from the inputs at t = %g is not "
+                        "finite: inputs q, x_tip, J, kappa%s far outside the arm's range? (outputs keep the "
+                        "previous step's values)", fn, names[i], j + 1, vals[i][j], t,
+                        body ? ", phi, length, J_body" : "");
+                return 0;
+            }
+    if (st->has_body && !isfinite(st->body_s)) {
+        cs_fail(in, "%s: the controller's output body_s = %g computed from the inputs at t = %g is not finite",
+                fn, st->body_s, t);
+        return 0;
+    }
+    return 1;
+}
+
 static cs_status do_step(cs_instance *in, const char *fn, double t, double h)
 {
     nav_data *d = DATA(in);
     const double dt = d->cfg.dt;
-    (void)t;
     if (!(fabs(h - dt) <= 1e-9 * dt))
         return cs_fail(in, "%s: communicationStepSize = %.17g differs from the control period dt = %.17g: "
                        "SoftArmNav computes one control period per step (set dt, or step by dt)", fn, h, dt);
@@ -242,6 +268,8 @@ static cs_status do_step(cs_instance *in, const char *fn, double t, double h)
                        st->start_obstacle, st->start_obstacle + 1, o->kind, kinds[o->kind], o->c[0], o->c[1],
                        o->c[2], d->cfg.r, st->start_clearance, st->start_s);
     }
+    if (!outputs_finite(in, fn, t))
+        return CS_ERROR;
     outputs_from_state(in);
     return CS_OK;
 }
