@@ -17,6 +17,9 @@ one CPU (``os.sched_setaffinity``, where available):
    constant set-point: the cost of the FMI calls, the numpy views and the recording.
 3. **controller only** — ``Controller.step`` replayed on the inputs recorded in (1),
    without the FMU.
+4. **engine c** — (1) with the controller FMU SoftArmNav in place of the Python
+   controller (``softarm bench --engine c``: :func:`softarm_fmu.studies.bench.nav_factory`
+   under the same master), and whether its recording equals (1)'s; ``--no-engine-c`` skips it.
 
 ``--avoidance body`` measures whole-body avoidance (docs/body_avoidance.md): the loop
 then also reads ``phi``, ``length`` and ``J_body`` from the plant.  The load average
@@ -69,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--avoidance", default="tip", choices=["tip", "body"])
     ap.add_argument("--fmu", default=None, help="this plant FMU instead of the built one")
+    ap.add_argument("--nav-fmu", default=None, help="this SoftArmNav FMU instead of the built one")
+    ap.add_argument("--no-engine-c", action="store_true", help="skip 4. (the controller FMU in the loop)")
     args = ap.parse_args(argv)
 
     from softarm_fmu.fmu.build import build_fmu
@@ -121,6 +126,27 @@ def main(argv: list[str] | None = None) -> int:
     per_step = 1e6 / statistics.median(rates)
     print(f"per closed-loop step: {per_step:.1f} us = FMU + master {1e6 / statistics.median(fr):.1f} us "
           f"+ controller {1e6 / statistics.median(cr):.1f} us (+ interaction)")
+    if not args.no_engine_c:
+        from softarm_fmu.fmu.nav_build import build_nav_fmu
+        from softarm_fmu.studies.bench import check_engine, nav_factory
+
+        check_engine("c", (av,))
+        nav = load_fmu(args.nav_fmu or build_nav_fmu(fmu.fmi_version))
+        er, same = [], True
+        for _ in range(args.repeat):
+            make, made = nav_factory(nav, (), sc, args.controller, av)
+            try:
+                oc = execute(sc, args.controller, fmu=fmu, avoidance=av, make_controller=make)
+            finally:
+                for c in made:
+                    c.close()
+            er.append(oc.result.steps / oc.result.wall_time_s)
+            same &= bool(np.array_equal(oc.result.rec.x_tip, rec.x_tip, equal_nan=True)
+                          and np.array_equal(oc.result.rec.q_cmd,
+                                             rec.q_cmd, equal_nan=True))
+        print(f"4. engine c (SoftArmNav in the loop): median {statistics.median(er):,.0f} steps/s "
+              f"({statistics.median(er) / statistics.median(rates):.2f} x the Python controller's); "
+              f"recording {'identical to' if same else 'DIFFERENT from'} 1.")
     ok = statistics.median(rates) >= 5000
     print(f"target >= 5,000 steps/s: {'met' if ok else 'NOT met'}")
     if load0 is not None:
