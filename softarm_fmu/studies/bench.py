@@ -20,6 +20,13 @@ duration ``ceil(2.5 |goal - start tip| / v_d + 10 s)``, still moving).
 with its Wilson 95 % interval, the failure causes, the success per obstacle
 class and the number of runs that reached every goal *but* collided (the
 claim that MFI never collides where it reports reaching the goal).
+
+``--engine c`` runs the controller FMU SoftArmNav (:mod:`softarm_fmu.sim.pair`,
+:class:`~softarm_fmu.sim.pair.NavFMUController`) in place of the Python controller, under
+the same master, recording, metrics and rows; the C code repeats the Python controller's
+arithmetic, so tip-mode rows are the python engine's, column for column (body mode agrees to
+rounding, which the closed loop can amplify).  Body mode needs SoftArmNav's body mode
+(:func:`check_engine`).
 """
 from __future__ import annotations
 
