@@ -17,7 +17,8 @@ from scipy.optimize import minimize_scalar
 
 from softarm_fmu.world.clearance import (arc_clearance, arc_clearances, arc_points, body_points,
                                          local_clearances, local_contacts, min_tube_clearance,
-                                         tube_clearances)
+                                         tube_clearances, tube_closest)
+from softarm_fmu.errors import ParameterError
 from softarm_fmu.world.obstacles import Box, Rectangle, Sphere
 
 N_BRUTE = 100_001
@@ -194,6 +195,30 @@ def test_tube_and_minimum() -> None:
     d, idx = min_tube_clearance(*cfg, obs, 0.015)
     assert_allclose(d, tube.distance.min(axis=1), rtol=0, atol=0)
     assert np.array_equal(idx, tube.distance.argmin(axis=1))
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("kinds", ["all", "sampled", "one_box", "duplicate"])
+def test_closest_is_the_minimum_of_the_full_computation(seed: int, kinds: str) -> None:
+    """tube_closest refines only where the minimum can be: the same value, sample, obstacle
+    and s as argmin over every sample of tube_clearances (bit for bit; duplicates: the first)."""
+    cfg = _recording(80, 100 + seed)
+    obs = {"all": list(OBSTACLES.values()),
+           "sampled": [OBSTACLES[k] for k in ("plate_fig5", "plate_tilted", "box", "box_high")],
+           "one_box": [OBSTACLES["box"]],
+           "duplicate": [OBSTACLES["plate_tilted"], OBSTACLES["box"], OBSTACLES["plate_tilted"]]}[kinds]
+    r = 0.015
+    full = tube_clearances(*cfg, obs, r)
+    k, m = np.unravel_index(int(np.argmin(full.distance)), full.distance.shape)
+    assert tube_closest(*cfg, obs, r) == (float(full.distance[k, m]), int(k), int(m), float(full.s[k, m]))
+
+
+def test_closest_refuses_no_obstacle_and_bad_radius() -> None:
+    cfg = _recording(5, 1)
+    with pytest.raises(ParameterError, match="at least one obstacle"):
+        tube_closest(*cfg, [], 0.015)
+    with pytest.raises(ParameterError, match="r must be a number >= 0, got -1"):
+        tube_closest(*cfg, [OBSTACLES["box"]], -1.0)
 
 
 @pytest.mark.parametrize("r_l", [0.005, 0.04, 0.2])

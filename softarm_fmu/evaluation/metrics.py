@@ -271,11 +271,9 @@ class TubeContact:
 
     Attributes
     ----------
-    clearance : ndarray, shape (T,)
-        Per sample, the smallest exact distance between the tube of radius ``r``
-        about the arc and any obstacle (negative: penetration) [m].
     min_clearance : float
-        Its minimum over the run.
+        The smallest exact distance over the run between the tube of radius ``r`` about the
+        arc and any obstacle (negative: penetration) [m].
     part : {"tip", "body", "none"}
         Where the deepest contact is (``"none"`` without contact): ``"tip"`` when the
         arc's closest point there is its end ``s = l`` (the tube's end cap), else ``"body"``.
@@ -289,7 +287,6 @@ class TubeContact:
         Index of the obstacle.
     """
 
-    clearance: np.ndarray
     min_clearance: float
     part: str
     closest_s: float
@@ -313,30 +310,27 @@ def recorded_phi(rec: Any) -> np.ndarray:
 
 
 def tube_contact(rec: Any, obstacles: Sequence[Any], r: float, dt: float) -> TubeContact | None:
-    """Exact whole-arm clearance of a recording, vectorised over all samples and obstacles.
+    """Exact whole-arm closest approach of a recording, vectorised over all samples and obstacles.
 
-    Uses :func:`softarm_fmu.world.clearance.tube_clearances` on the recorded
+    Uses :func:`softarm_fmu.world.clearance.tube_closest` on the recorded
     configurations (base ``q[:, :2]``, ``kappa``, ``phi`` (:func:`recorded_phi`),
-    ``length``): the distance between the tube of radius ``r`` about the arc and
-    each obstacle, exact for spheres and within ``1e-10`` m for plates and boxes
-    (the kernel's refinement).  ``None`` without obstacles or samples.
+    ``length``): the smallest distance between the tube of radius ``r`` about the arc and
+    the obstacles, exact for spheres and within ``1e-10`` m for plates and boxes (the
+    kernel's refinement) -- the minimum of :func:`~softarm_fmu.world.clearance.tube_clearances`
+    over the run, refined only at the samples that can hold it.  ``None`` without obstacles
+    or samples.
     """
     if not obstacles or rec.n == 0:
         return None
-    from ..world.clearance import tube_clearances
+    from ..world.clearance import tube_closest
 
     q = np.asarray(rec.q, dtype=float)
     L = np.asarray(rec.length, dtype=float)
-    c = tube_clearances(q[:, 0], q[:, 1], np.asarray(rec.kappa, dtype=float), recorded_phi(rec), L,
-                        list(obstacles), float(r))
-    d = c.distance  # (T, M)
-    per = np.min(d, axis=1)
-    k, m = np.unravel_index(int(np.argmin(d)), d.shape)
-    s = float(c.s[k, m])
+    dmin, k, m, s = tube_closest(q[:, 0], q[:, 1], np.asarray(rec.kappa, dtype=float), recorded_phi(rec), L,
+                                 list(obstacles), float(r))
     sigma = s / float(L[k]) if L[k] > 0 else 0.0
-    dmin = float(d[k, m])
     part = "none" if dmin >= 0.0 else ("tip" if sigma >= 1.0 - 1e-9 else "body")
-    return TubeContact(per, dmin, part, s, sigma, float(k * dt), int(m))
+    return TubeContact(dmin, part, s, sigma, float(k * dt), int(m))
 
 
 def _num(x: float | None) -> float | None:

@@ -84,7 +84,7 @@ from .obstacles import Box, Obstacle, Rectangle, Sphere
 
 __all__ = [
     "Clearance", "arc_points", "body_points", "arc_clearance", "arc_clearances",
-    "tube_clearances", "min_tube_clearance", "local_clearances", "local_contacts",
+    "tube_clearances", "min_tube_clearance", "tube_closest", "local_clearances", "local_contacts",
 ]
 
 _TWO_PI = 2.0 * math.pi
@@ -346,9 +346,13 @@ def _refine_triples(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats
     return x_out, f_out
 
 
-def _sampled_min(f: SdFn, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floats,
-                 n_samples: int, n_brackets: int, tol: float) -> tuple[Floats, Floats, Floats]:
-    """Sampling + golden refinement (see module docstring): s*, distance, bound."""
+def _sample(f: SdFn, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floats,
+            n_samples: int) -> tuple[Floats, Floats, Floats, Floats, Floats]:
+    """The sampling stage of :func:`_sampled_min`: ``(fj (P, n), h, lb, cphi, sphi)``.
+
+    ``lb`` is the proven lower bound of the row's minimum over the arc (1-Lipschitz over
+    every sample interval); every operation is per row.
+    """
     cphi, sphi = np.cos(phi)[:, None], np.sin(phi)[:, None]
     B = [bx[:, None], by[:, None], kappa[:, None]]
     h = l / (n_samples - 1)
@@ -356,6 +360,14 @@ def _sampled_min(f: SdFn, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l:
     fj = f(*_arc_xyz(*B, cphi, sphi, grid))                                 # (P, n)
     # Lipschitz lower bound over every sample interval
     lb = 0.5 * (fj[:, :-1] + fj[:, 1:] - h[:, None]).min(axis=1) if n_samples > 1 else fj[:, 0]
+    return fj, h, lb, cphi, sphi
+
+
+def _refine_sampled(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats, sphi: Floats,
+                    fj: Floats, h: Floats, lb: Floats, n_brackets: int, tol: float
+                    ) -> tuple[Floats, Floats, Floats]:
+    """The refinement stage of :func:`_sampled_min` on sampled rows: ``s*, distance, bound``."""
+    n_samples = fj.shape[1]
     # sampled local minima (ends have one neighbour), the n_brackets lowest
     pad = np.pad(fj, ((0, 0), (1, 1)), constant_values=np.inf)
     is_min = (fj <= pad[:, :-2]) & (fj <= pad[:, 2:])
@@ -383,6 +395,13 @@ def _sampled_min(f: SdFn, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l:
     d = np.take_along_axis(fx, best, axis=1)[:, 0]
     bound = np.maximum(d - lb, 0.0)
     return s, d, bound
+
+
+def _sampled_min(f: SdFn, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floats,
+                 n_samples: int, n_brackets: int, tol: float) -> tuple[Floats, Floats, Floats]:
+    """Sampling + golden refinement (see module docstring): s*, distance, bound."""
+    fj, h, lb, cphi, sphi = _sample(f, bx, by, kappa, phi, l, n_samples)
+    return _refine_sampled(f, bx, by, kappa, cphi, sphi, fj, h, lb, n_brackets, tol)
 
 
 def _one_obstacle(ob: Obstacle, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floats,
@@ -495,6 +514,69 @@ def min_tube_clearance(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: Arra
     c = tube_clearances(bx, by, kappa, phi, l, obstacles, r, **options)
     idx = np.argmin(c.distance, axis=-1)
     return np.take_along_axis(c.distance, idx[..., None], axis=-1)[..., 0], idx
+
+
+#: Margin [m] above the best sampled distance within which :func:`tube_closest` still refines
+#: a configuration: far above the rounding of the distances, so an unrefined one is never a tie.
+_CLOSEST_MARGIN = 1e-12
+
+
+def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike, l: ArrayLike,
+                 obstacles: Sequence[Obstacle], r: float, *, n_samples: int = 33, n_brackets: int = 2,
+                 tol: float = 1e-10) -> tuple[float, int, int, float]:
+    """The tube's closest approach over every configuration and obstacle, refined only where it can be.
+
+    The same values as the minimum of :func:`tube_clearances` over all configurations and
+    obstacles (``np.argmin`` of its ``distance``: the first in (configuration, obstacle)
+    order among equal ones), without refining the configurations that cannot hold it: a
+    sampled obstacle's configuration whose proven lower bound (the samples' 1-Lipschitz
+    bound) exceeds the best distance sampled anywhere (plus :data:`_CLOSEST_MARGIN`) is
+    never the minimum, and every kernel computes per configuration, so the others' values
+    are those of the full computation.  Spheres are closed form and computed everywhere.
+
+    Returns
+    -------
+    (distance, k, m, s)
+        Tube clearance [m], flat configuration index, obstacle index and the arc length of
+        the closest arc point [m].
+
+    Raises
+    ------
+    ParameterError
+        No obstacles, no configurations, or bad options / radius.
+    """
+    _check_opts(n_samples, n_brackets, tol)
+    if not (math.isfinite(r) and r >= 0):
+        raise ParameterError(f"tube radius r must be a number >= 0, got {r!r}")
+    if len(obstacles) == 0:
+        raise ParameterError("tube_closest needs at least one obstacle")
+    _, (bx_, by_, k_, p_, l_) = _configs(bx, by, kappa, phi, l)
+    P, M = bx_.shape[0], len(obstacles)
+    if P == 0:
+        raise ParameterError("tube_closest needs at least one configuration")
+    d = np.full((P, M), np.inf)
+    s = np.zeros((P, M))
+    upper = np.inf
+    sampled = []
+    for m, ob in enumerate(obstacles):
+        if isinstance(ob, Sphere):
+            sm, dm, _, _, _ = _sphere_min(ob.center, ob.radius, bx_, by_, k_, p_, l_)
+            d[:, m], s[:, m] = dm, sm
+            upper = min(upper, float(np.min(dm)))
+        else:
+            f = _sd_kernel(ob)
+            fj, h, lb, cphi, sphi = _sample(f, bx_, by_, k_, p_, l_, n_samples)
+            upper = min(upper, float(np.min(fj)))
+            sampled.append((m, f, fj, h, lb, cphi, sphi))
+    for m, f, fj, h, lb, cphi, sphi in sampled:
+        rows = np.flatnonzero(lb <= upper + _CLOSEST_MARGIN)
+        if rows.size:
+            sm, dm, _ = _refine_sampled(f, bx_[rows], by_[rows], k_[rows], cphi[rows], sphi[rows], fj[rows],
+                                        h[rows], lb[rows], n_brackets, tol)
+            d[rows, m], s[rows, m] = dm, sm
+    dr = d - r
+    k, m = np.unravel_index(int(np.argmin(dr)), dr.shape)
+    return float(dr[k, m]), int(k), int(m), float(s[k, m])
 
 
 def local_clearances(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
