@@ -275,6 +275,19 @@ static int solve(int n, double *A, double *B, int nrhs)
     return 1;
 }
 
+/* M = A A^T of a row-major 3 x 6 matrix (numpy's A @ A.T: each sum over j in order). */
+static void gram3(const double A[18], double M[9])
+{
+    int i, j, k;
+    for (i = 0; i < 3; ++i)
+        for (k = 0; k < 3; ++k) {
+            double v = 0.0;
+            for (j = 0; j < 6; ++j)
+                v += A[6 * i + j] * A[6 * k + j];
+            M[3 * i + k] = v;
+        }
+}
+
 static double det3(const double M[9])
 {
     return M[0] * (M[4] * M[8] - M[5] * M[7]) - M[1] * (M[3] * M[8] - M[5] * M[6])
@@ -293,13 +306,7 @@ static int null_space_correction(const double J[18], const double S[6], int rows
     for (i = 0; i < 3; ++i)
         for (j = 0; j < 6; ++j)
             Js[6 * i + j] = J[6 * i + j] * S[j];
-    for (i = 0; i < 3; ++i)
-        for (k = 0; k < 3; ++k) {
-            double v = 0.0;
-            for (j = 0; j < 6; ++j)
-                v += Js[6 * i + j] * Js[6 * k + j];
-            M[3 * i + k] = v;
-        }
+    gram3(Js, M);
     tr = M[0] + M[4] + M[8];
     if (!(tr > 0.0) || det3(M) / (0.25 * tr * tr) < BODY_EPS_M)
         return 0;
@@ -514,13 +521,7 @@ int body_safety_correction(const double J[18], const double s[6], int m, const d
                     v += Js[6 * i + k] * P[6 * k + j];
                 B[6 * i + j] = v;
             }
-        for (i = 0; i < 3; ++i)
-            for (k = 0; k < 3; ++k) {
-                double v = 0.0;
-                for (j = 0; j < 6; ++j)
-                    v += B[6 * i + j] * B[6 * k + j];
-                M[3 * i + k] = v;
-            }
+        gram3(B, M);
         tr = M[0] + M[4] + M[8];
         tr = tr > 1e-300 ? tr : 1e-300; /* max(1e-300, trace) */
         for (i = 0; i < 3; ++i)
