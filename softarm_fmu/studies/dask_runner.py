@@ -2,11 +2,13 @@
 
 Client side: :func:`run_dask` connects (a LocalCluster on the loopback interface, an
 existing scheduler, or a given client), registers an :class:`FMUPlugin` that carries
-the ``.fmu`` file's bytes, submits one task per run (``retries``), and collects the rows
-with ``as_completed``.  Worker side: the plugin writes the bytes to a temporary file of
+the ``.fmu`` file's bytes, submits the runs in chunks (:func:`chunk_size`: a few dozen
+runs per Dask task, ``retries``), and collects the rows with ``as_completed``.  Worker side: the plugin writes the bytes to a temporary file of
 the worker process once (also on a worker started later, e.g. after one died); each
 task then runs :func:`softarm_fmu.studies.executors.call_task`, the code every executor
-runs, on that file.
+runs, on that file, for each run of its chunk.  A run that raises is its error row; a chunk
+whose worker died is retried elsewhere, and one that still fails gives each of its runs an
+error row.
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ from distributed import Client, WorkerPlugin, as_completed
 from ..errors import ParameterError
 from .executors import DaskOptions, ErrorRowFn, InitFn, TaskFn, _bar, _ensure_init, call_task
 
-__all__ = ["FMUPlugin", "run_dask", "worker_fmu_files"]
+__all__ = ["FMUPlugin", "run_dask", "worker_fmu_files", "chunk_size", "MAX_CHUNK"]
 
 #: Per worker process: FMU digest -> local path of its bytes written once.
 _FMU_FILES: dict[str, str] = {}
@@ -67,16 +69,42 @@ class FMUPlugin(WorkerPlugin):
 
 
 def _dask_call(fn: TaskFn, init: InitFn | None, error_row: ErrorRowFn, digest: str,
-               params: tuple, fmu_label: str, i: int, task: Any) -> tuple[int, dict]:
+               params: tuple, fmu_label: str, items: list) -> list[tuple[int, dict]]:
     path = _FMU_FILES.get(digest)
     if path is None or not os.path.exists(path):  # raise: the task is retried (elsewhere)
         raise RuntimeError(f"FMU {digest[:12]} is not on this worker (its plugin did not run)")
     _ensure_init(init, path, params)
-    row = call_task(fn, task, error_row)
-    if row.get("fmu") in (path, str(Path(path).resolve())):  # report the FMU the study was given, not the worker's copy
-        row["fmu"] = fmu_label
-    return i, row
+    out = []
+    for i, task in items:
+        row = call_task(fn, task, error_row)
+        if row.get("fmu") in (path, str(Path(path).resolve())):  # the FMU the study was given, not the worker's copy
+            row["fmu"] = fmu_label
+        out.append((i, row))
+    return out
 
+
+#: Most runs in one Dask task.
+MAX_CHUNK = 25
+
+
+def chunk_size(n_runs: int, n_threads: int) -> int:
+    """Runs per Dask task: at least 8 tasks per worker thread, at most :data:`MAX_CHUNK` runs.
+
+    One task per run leaves the scheduler (in the client's process on a LocalCluster) and
+    each worker's communication thread, which shares the worker's GIL with the runs, a
+    per-run cost that is not small next to a 40 ms run; measured on 2 CPUs, 1000 paper
+    seeds: 44 % of the serial steps/s per worker with one run per task.
+    """
+    return max(1, min(MAX_CHUNK, n_runs // (8 * max(1, n_threads))))
+
+
+#: Settings of the LocalCluster ``--dask`` starts (an existing cluster keeps its own): no
+#: statistical profiler (it samples every thread's stack every 10 ms, taking the GIL from the
+#: runs, which are pure Python between the FMI calls) and a slower event-loop tick and system
+#: monitor.  Measured, one worker, fig7 tip: 10.8k closed-loop steps/s with Dask's defaults,
+#: 15.7k with these, 17.1k in the client's process.
+LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                       "distributed.admin.system-monitor.interval": "5s"}
 
 #: The scheduler's HTTP server (health, metrics; no dashboard) on a free loopback port.
 LOOPBACK_HTTP = {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
@@ -88,7 +116,8 @@ def _local_cluster(opts: DaskOptions) -> Any:
     import dask
     from distributed import LocalCluster
 
-    with dask.config.set({"distributed.scheduler.allowed-failures": int(opts.allowed_failures)}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": int(opts.allowed_failures),
+                          **LOCAL_WORKER_CONFIG}):
         return LocalCluster(n_workers=int(opts.workers), threads_per_worker=1, processes=True,
                             host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL,
                             scheduler_kwargs=LOOPBACK_HTTP)
@@ -118,25 +147,28 @@ def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], in
         client.register_plugin(plugin, name=plugin.name)
         registered = True
         run_id = uuid.uuid4().hex[:10]
-        futures = [client.submit(_dask_call, fn, init, error_row, plugin.digest, tuple(params), label, i, t,
-                                 key=f"softarm-run-{run_id}-{i}", retries=int(opts.retries), pure=False)
-                   for i, t in enumerate(tasks)]
-        index = {f.key: i for i, f in enumerate(futures)}
+        size = chunk_size(len(tasks), sum(client.nthreads().values()))
+        chunks = [list(enumerate(tasks))[a:a + size] for a in range(0, len(tasks), size)]
+        futures = [client.submit(_dask_call, fn, init, error_row, plugin.digest, tuple(params), label, items,
+                                 key=f"softarm-runs-{run_id}-{c}", retries=int(opts.retries), pure=False)
+                   for c, items in enumerate(chunks)]
+        index = {f.key: c for c, f in enumerate(futures)}
         rows: list[dict | None] = [None] * len(tasks)
         bar = _bar(progress, len(tasks), desc)
         try:
             for fut in as_completed(futures):
-                i = index[fut.key]
+                items = chunks[index[fut.key]]
                 try:
-                    _, row = fut.result()
-                except Exception as exc:  # noqa: BLE001 - KilledWorker etc.: the run's row says so
-                    row = error_row(tasks[i], exc)
-                rows[i] = row
+                    done = fut.result()
+                except Exception as exc:  # noqa: BLE001 - KilledWorker etc.: each run's row says so
+                    done = [(i, error_row(task, exc)) for i, task in items]
                 fut.release()
-                if on_row is not None:
-                    on_row(i, row)
+                for i, row in done:
+                    rows[i] = row
+                    if on_row is not None:
+                        on_row(i, row)
                 if bar is not None:
-                    bar.update(1)
+                    bar.update(len(done))
         except BaseException:
             client.cancel(futures)
             raise
