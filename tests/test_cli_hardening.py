@@ -180,7 +180,8 @@ def test_sigint_in_bench_stops_the_workers_and_leaves_the_old_result(fmu_paths, 
     first = softarm(fmu_paths, "bench", "--seeds", "1", "--out", str(out))
     assert first.returncode == 0, first.stderr
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    proc = start(fmu_paths, "bench", "--seeds", "40", "--workers", "2", "--out", str(out), tmp=private)
+    # 300 seeds take about a minute: the interrupt after 8 s lands while the pool runs
+    proc = start(fmu_paths, "bench", "--seeds", "300", "--workers", "2", "--out", str(out), tmp=private)
     _wait_for_steps(proc, 8.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)

@@ -821,6 +821,10 @@ def cli_bench(args: argparse.Namespace) -> int:
     if workers != requested_w:
         print(f"workers: {requested_w} requested, using {workers} (no more than the {runs} runs "
               f"or the {effective_workers(10**9, 10**9)} CPUs)")
+    # imported now, not in the summary after the runs: a Ctrl-C that lands in a C extension's
+    # import turns into an ImportError ("initialization failed"), not a KeyboardInterrupt
+    import scipy.stats  # noqa: F401
+
     try:
         summary = bench_to_dir(n, out, fmu, params, workers, int(args.fmi), distribution,
                                progress=sys.stderr.isatty(),  # a bar only for a person watching
@@ -828,11 +832,14 @@ def cli_bench(args: argparse.Namespace) -> int:
                                modes=modes, controllers=controllers, engine=engine, nav_fmu=nav)
     except (KeyboardInterrupt, RunInterrupted):
         raise RunInterrupted(f"the workers were stopped; {out} is as it was", None) from None
-    print(f"environments: {distribution} distribution, seeds 0-{n - 1}; avoidance: {', '.join(modes)}"
-          + ("; controller: the SoftArmNav FMU (--engine c)" if engine == "c" else ""))
-    print(format_summary(summary))
-    print(f"{runs} runs, {summary['steps_total']} steps in {summary['wall_time_s']:.1f} s "
-          f"with {workers} worker(s)")
-    print(f"per-run metrics: {out / 'runs.csv'}; summary: {out / 'summary.json'}; "
-          f"environments: {out / 'environments.json'}")
+    try:
+        print(f"environments: {distribution} distribution, seeds 0-{n - 1}; avoidance: {', '.join(modes)}"
+              + ("; controller: the SoftArmNav FMU (--engine c)" if engine == "c" else ""))
+        print(format_summary(summary))
+        print(f"{runs} runs, {summary['steps_total']} steps in {summary['wall_time_s']:.1f} s "
+              f"with {workers} worker(s)")
+        print(f"per-run metrics: {out / 'runs.csv'}; summary: {out / 'summary.json'}; "
+              f"environments: {out / 'environments.json'}")
+    except KeyboardInterrupt:
+        raise RunInterrupted(f"the bench had finished: its results are in {out}", None) from None
     return 0
