@@ -225,3 +225,19 @@ def test_body_mode_container_runs_as_the_python_body_controller(tmp_path, fmu_pa
 def test_body_mode_with_the_supply_is_refused(tmp_path) -> None:
     p = _cli("export-ssp", "fig7", "--supply", "--avoidance", "body", "--out", str(tmp_path / "x.ssp"), cwd=tmp_path)
     assert p.returncode == 2 and "--avoidance body" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_libcosim_runs_the_container_as_the_python_closed_loop(tmp_path, fmu_paths) -> None:
+    """One container slave keeps the Gauss-Seidel order in libcosim: the Python loop bit for bit (tip)."""
+    pytest.importorskip("libcosimpy")
+    pytest.importorskip("fmu_manipulation_toolbox")
+    from softarm_fmu.sim.container import export_container, run_container_libcosim
+
+    ref = execute("fig7", "mfi", fmu=fmu_paths[2]).result
+    c = export_container("fig7", tmp_path / "fig7.fmu", fmu=fmu_paths[2])
+    from softarm_fmu.world.scenario import load_scenario
+
+    lc = run_container_libcosim(c, float(load_scenario("fig7").duration), ref.dt)
+    n = ref.rec.n
+    np.testing.assert_array_equal(lc["x_tip"][:n - 1], ref.rec.x_tip[1:n])  # row k: after step k + 1
+    assert [round(t / ref.dt) for t in lc["goal_time"][:4]] == [round(t / ref.dt) for t in ref.goals_reached_at]

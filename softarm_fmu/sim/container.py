@@ -10,7 +10,9 @@ other, each with the outputs just computed: Gauss-Seidel, as our master), the sy
 step as the container's step, every element-wise connection as a ``link``, and the
 plant's ``x_tip``, ``q`` and the controller's ``goal_time`` exposed as outputs
 (``x_tip[1]`` ...).  The container runs in ``fmpy simulate`` (its DefaultExperiment: stop
-time = duration, step = dt).
+time = duration, step = dt) and, as one FMI 2.0 slave, in libcosim
+(:func:`run_container_libcosim`): there the loop keeps its Gauss-Seidel order, which
+libcosim's own fixed-step algorithm over the SSP's two components does not (Jacobi).
 """
 from __future__ import annotations
 
@@ -27,7 +29,7 @@ from .ssp import _connector_names, _element_values, _fmu
 from .system import FMUComponent, System, SystemDefinitionError, nav_loop
 
 __all__ = ["container_description", "build_container", "export_container", "cli_export_container",
-           "run_container", "EXPOSED"]
+           "run_container", "run_container_libcosim", "EXPOSED"]
 
 #: Outputs the container exposes: (component role, variable).
 EXPOSED: tuple[tuple[str, str], ...] = (("primary", "x_tip"), ("primary", "q"), ("monitor", "goal_time"))
@@ -145,6 +147,41 @@ def run_container(path: str | Path, duration: float, dt: float) -> dict[str, Any
     gt = [float(res[f"controller.goal_time[{i}]"][-1]) for i in range(1, 9)]
     return {"t": np.asarray(res["time"]), "x_tip": x, "goal_time": gt, "wall_time_s": wall,
             "steps": int(round(duration / dt))}
+
+
+def run_container_libcosim(path: str | Path, duration: float, dt: float) -> dict[str, Any]:
+    """Step the container FMU as one slave of libcosim (``CosimExecution.from_step_size``).
+
+    Returns the same as :func:`run_container` (``x_tip`` per step with row 0 the first
+    step's end, goal times, wall time of the stepping).
+    """
+    import time
+
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_step_size(step_size=int(round(dt * 1e9)))
+    idx = ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=str(path), instance_name="loop"))
+    if idx < 0:  # libcosim returns no slave for an FMU it cannot load: never step it
+        raise ContainerError(f"libcosim could not load the container FMU {Path(path).name!r}")
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    vrs = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
+    xv = [vrs[f"x_tip[{i}]"] for i in (1, 2, 3)]
+    gv = [vrs[n] for n in sorted((n for n in vrs if n.startswith("controller.goal_time[")),
+                                 key=lambda n: int(n[n.index("[") + 1:-1]))]
+    n = int(round(duration / dt))
+    x = np.full((n, 3), np.nan)
+    wall0 = time.perf_counter()
+    for k in range(n):
+        ex.step()
+        x[k] = obs.last_real_values(idx, xv)
+    wall = time.perf_counter() - wall0
+    gt = [float(v) for v in obs.last_real_values(idx, gv)]
+    return {"x_tip": x, "goal_time": gt, "wall_time_s": wall, "steps": n}
 
 
 def cli_export_container(args: Any) -> int:

@@ -6,7 +6,7 @@
 * the existing master with the Python controller (the reference, :func:`sim.run.execute`);
 * the system master with the Python controller (:func:`sim.system.closed_loop`);
 * the system master running the SSP archive (SoftArmNav + SoftArm, ``softarm run FILE.ssp``);
-* the container FMU (``softarm export-container``) stepped by fmpy;
+* the container FMU (``softarm export-container``) stepped by fmpy, and by libcosim as one slave;
 * libcosim running the SSP archive (``CosimExecution.from_ssp_file``);
 * the system master running the same archive with the Jacobi algorithm (libcosim's),
 
@@ -44,7 +44,7 @@ def _dev(x: np.ndarray, ref: np.ndarray) -> float:
 
 def engine_rows(scenario: str, workdir: Path, avoidance: str = "tip") -> list[dict[str, Any]]:
     """One row per engine for ``scenario`` (MFI, FMI 2.0) in ``avoidance`` mode."""
-    from ..sim.container import build_container, run_container
+    from ..sim.container import build_container, run_container, run_container_libcosim
     from ..sim.run import execute
     from ..sim.ssp import read_ssp, run_libcosim, run_ssp, write_ssp
     from ..sim.system import closed_loop, nav_loop, simulate_system
@@ -68,6 +68,10 @@ def engine_rows(scenario: str, workdir: Path, avoidance: str = "tip") -> list[di
     rows.append({"engine": "container FMU in fmpy (`softarm export-container`)", "algorithm": "sequential",
                  "goals": _steps([t if t >= 0 else None for t in c["goal_time"][:ng]], dt),
                  "dev": _dev(c["x_tip"], ref.rec.x_tip)})
+    cl = run_container_libcosim(cont, float(sc.duration), dt)
+    rows.append({"engine": "container FMU in libcosim (one slave)", "algorithm": "sequential",
+                 "goals": _steps([t if t >= 0 else None for t in cl["goal_time"][:ng]], dt),
+                 "dev": _dev(np.vstack([np.full((1, 3), np.nan), cl["x_tip"]]), ref.rec.x_tip)})  # row k: after step k
     lc = run_libcosim(ssp)
     rows.append({"engine": "libcosim `from_ssp_file`", "algorithm": "fixed step (Jacobi)",
                  "goals": _steps(lc["goals_reached_at"], dt), "dev": _dev(lc["x_tip"], ref.rec.x_tip)})
