@@ -3,8 +3,8 @@
     python benchmarks/bench_systems_engines.py [--repeat 3]
 
 Engines: the Python master with the Python controller (sim.cosim via sim.run.execute), the
-Python master with SoftArmNav (sim.system.nav_loop), libcosim running the SSP archive, and
-the container FMU stepped by fmpy (simulate_fmu).  Every engine runs the full scenario
+Python master with SoftArmNav (sim.system.nav_loop), libcosim running the SSP archive, the
+container FMU stepped by fmpy (simulate_fmu), and the container FMU as one libcosim slave.  Every engine runs the full scenario
 duration (no early stop), so each does the same number of steps; each figure is the best
 of ``--repeat`` runs of the stepping alone (wall time from instantiation to termination
 for our masters, the stepping loop for libcosim, simulate_fmu for the container).  The
@@ -25,7 +25,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
-    from softarm_fmu.sim.container import build_container, run_container
+    from softarm_fmu.sim.container import build_container, run_container, run_container_libcosim
     from softarm_fmu.sim.run import execute
     from softarm_fmu.sim.ssp import run_libcosim, write_ssp
     from softarm_fmu.sim.system import nav_loop, simulate_system
@@ -52,10 +52,15 @@ def main() -> None:
         r = run_container(cont, float(sc.duration), float(gains.dt))
         return r["steps"] / r["wall_time_s"]
 
+    def container_libcosim() -> float:
+        r = run_container_libcosim(cont, float(sc.duration), float(gains.dt))
+        return r["steps"] / r["wall_time_s"]
+
     engines = [("Python master + Python controller", python_master_python_ctrl),
                ("Python master + SoftArmNav FMU", python_master_softarmnav),
                ("libcosim, SSP (SoftArmNav + SoftArm)", libcosim),
-               ("container FMU stepped by fmpy", container)]
+               ("container FMU stepped by fmpy", container),
+               ("container FMU as one libcosim slave", container_libcosim)]
     load0 = os.getloadavg()
     rows = []
     for name, fn in engines:
