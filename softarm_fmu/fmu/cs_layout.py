@@ -8,7 +8,7 @@ declaration order.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Sequence
+from typing import Callable, Sequence
 
 from ..errors import VariableError
 from ..variables import Variable
@@ -38,6 +38,10 @@ class Layout:
     def count(self) -> dict[str, int]:
         """Number of scalars of each type."""
         return {t: sum(v.size for v in self.variables if v.type == t) for t in TYPES}
+
+    def exports(self) -> tuple[tuple[Variable, ...], dict[str, int], dict[str, int], Callable[[str], Variable]]:
+        """What a table module exports: ``VARIABLES, FIRST_VR, COUNT, by_name``."""
+        return self.variables, self.first_vr, self.count, self.by_name
 
     def by_name(self, name: str) -> Variable:
         """The variable called ``name`` (:class:`VariableError` listing the known names)."""

@@ -177,18 +177,10 @@ _DECLARED: tuple[Variable, ...] = (
     _b("sensed", "an obstacle is within the sensor range (r_o valid)"),
 )
 
-_LAYOUT = layout("SoftArmNav", _DECLARED)
-#: Order of the types in the value-reference layout.
-TYPES: tuple[str, ...] = cs_layout.TYPES
-#: All variables with their value references, in declaration order.
-VARIABLES: tuple[Variable, ...] = _LAYOUT.variables
-#: Value reference of the independent variable (FMI 3.0 only).
-VR_TIME = cs_layout.VR_TIME
-#: First value reference and number of scalars of each type.
-FIRST_VR: dict[str, int] = _LAYOUT.first_vr
-COUNT: dict[str, int] = _LAYOUT.count
-#: The SoftArmNav variable called ``name`` (``VariableError``, a ``KeyError``, listing the known names).
-by_name = _LAYOUT.by_name
+#: The value-reference layout (:mod:`.cs_layout`): type order, the variables with their value
+#: references, the time's, first value reference and count per type, the variable of a name.
+TYPES, VR_TIME = cs_layout.TYPES, cs_layout.VR_TIME
+VARIABLES, FIRST_VR, COUNT, by_name = layout("SoftArmNav", _DECLARED).exports()
 
 
 __all__ = ["MODEL_IDENTIFIER", "MAX_GOALS", "MAX_OBSTACLES", "OBSTACLE_KINDS", "FIELDS", "AVOIDANCE", "BODY_INPUTS",

@@ -99,18 +99,10 @@ _DECLARED: tuple[Variable, ...] = (
              "during the last step the set-point was clamped or the flow was limited", None, "calculated"),
 )
 
-_LAYOUT = layout("SoftArmSupply", _DECLARED)
-#: Order of the types in the value-reference layout.
-TYPES: tuple[str, ...] = cs_layout.TYPES
-#: All variables with their value references, in declaration order.
-VARIABLES: tuple[Variable, ...] = _LAYOUT.variables
-#: Value reference of the independent variable (FMI 3.0 only).
-VR_TIME = cs_layout.VR_TIME
-#: First value reference and number of scalars of each type.
-FIRST_VR: dict[str, int] = _LAYOUT.first_vr
-COUNT: dict[str, int] = _LAYOUT.count
-#: The SoftArmSupply variable called ``name`` (``VariableError``, a ``KeyError``, listing the known names).
-by_name = _LAYOUT.by_name
+#: The value-reference layout (:mod:`.cs_layout`): type order, the variables with their value
+#: references, the time's, first value reference and count per type, the variable of a name.
+TYPES, VR_TIME = cs_layout.TYPES, cs_layout.VR_TIME
+VARIABLES, FIRST_VR, COUNT, by_name = layout("SoftArmSupply", _DECLARED).exports()
 
 
 def defaults() -> dict[str, float]:
