@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from softarm_fmu.errors import ParameterError
-from softarm_fmu.world.obstacles import Box, Rectangle, Sphere, min_signed_distance
+from softarm_fmu.world.obstacles import Box, Obstacle, Rectangle, Sphere, golden_segment_distance, min_signed_distance
 from softarm_fmu.controller.sensor import Sensor
 
 RNG = np.random.default_rng(7)
@@ -127,6 +127,55 @@ def test_segment_distance_vs_dense_sampling_of_the_segment(ob):
         ref = np.min(ob.signed_distance(seg))
         step = np.linalg.norm(b[i] - a[i]) / 4000
         assert ref - step <= got[i] <= ref + 1e-12
+
+
+def _random_obstacle(rng: np.random.Generator) -> Obstacle:
+    c = rng.uniform(-0.05, 0.05, 3)
+    x = rng.uniform()
+    if x < 0.3:
+        return Sphere(c, float(rng.uniform(0.01, 0.04)))
+    if x < 0.6:
+        return Box(c, rng.uniform(0.02, 0.08, 3))
+    u = rng.normal(size=3)
+    u /= np.linalg.norm(u)
+    v = np.cross(u, rng.normal(size=3))
+    v /= np.linalg.norm(v)
+    return Rectangle(c, u, v, rng.uniform(0.02, 0.2, 2))
+
+
+def test_closed_form_segment_distance_equals_the_golden_section_search():
+    """The closed form (candidate points) against the independent golden-section search on the same
+    convex function: never above it (both are distances of points of the segment, the closed form's
+    the minimiser's), below it by at most the search's bracket; segments from 10 um to 30 cm long,
+    passing, entering and crossing, axis-parallel ones (zero denominators) and points."""
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for trial in range(600):
+        ob = _random_obstacle(rng)
+        a = rng.uniform(-0.1, 0.1, (20, 3))
+        b = a + rng.normal(0.0, 10 ** rng.uniform(-5, -0.5), (20, 3))
+        b[:3] = a[:3]                       # zero length
+        b[3:8, 1:] = a[3:8, 1:]             # parallel to x (zero denominators in the box frame)
+        exact = ob.segment_distance(a, b)
+        golden = golden_segment_distance(ob, a, b)
+        assert np.all(exact <= golden + 1e-16), (trial, ob)
+        worst = max(worst, float(np.max(golden - exact)))
+        np.testing.assert_array_equal(exact[:3], ob.signed_distance(a[:3]))
+    assert worst < 1e-12
+
+
+def test_an_obstacle_without_a_closed_form_gets_the_golden_section_search():
+    class Ball(Obstacle):  # a sphere the closed form does not know
+        def __init__(self) -> None:
+            self.center = np.zeros(3)
+
+        def signed_distance(self, points):
+            return np.linalg.norm(np.asarray(points, dtype=float), axis=-1) - 0.02
+
+    a, b = np.array([[-0.1, 0.03, 0.0]]), np.array([[0.1, 0.03, 0.0]])
+    got = Ball().segment_distance(a, b)
+    np.testing.assert_array_equal(got, golden_segment_distance(Ball(), a, b))
+    assert got[0] == pytest.approx(0.01, abs=1e-12)
 
 
 def test_segment_through_a_plate_touches_it():

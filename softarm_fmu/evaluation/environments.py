@@ -125,7 +125,6 @@ SENSOR_RANGE = Gains().r_l
 #: Desired tip speed v_d of the default gains (the default duration) [m/s].
 V_D = Gains().v_d
 #: Bracket shrink factor of the golden-section search of segment distances.
-_GOLDEN_RATIO = (math.sqrt(5.0) - 1.0) / 2.0
 
 @dataclass(frozen=True)
 class PaperSpec:
@@ -295,9 +294,7 @@ def obstacle_gap(a: Any, b: Any) -> float:
                          f"and {type(b).__name__}")
 
 
-#: Golden-section iterations of the cheap stages of :func:`gap_at_least` (then the exact 60).
-GAP_STAGES: tuple[int, ...] = (0, 6, 14)
-#: Slack of the lower bounds of :func:`gap_at_least` against rounding [m] (the bounds are ~1e-3).
+#: Slack of the cheap bounds of :func:`gap_at_least` against rounding [m] (the bounds are ~1e-3).
 GAP_SLACK = 1e-9
 
 
@@ -305,23 +302,11 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     """``obstacle_gap(a, b) >= min_gap``, the same decision in every case, mostly without computing it.
 
     Any pair: the gap is at least ``|c_a - c_b| - R_a - R_b`` (bounding spheres) and at most
-    ``|c_a - c_b|`` less the radii of spheres (a centre is a point of its obstacle); between
-    the two: a sphere's :func:`obstacle_gap` (one signed distance), and for two polytopes:
-
-    1. the gap is at most the distance of one's centre to the other, or 0 where that is
-       inside: below ``min_gap`` (less :data:`GAP_SLACK`) the full search, which converges
-       to the smallest distance of an edge to the other one within ~1e-13 m, is below it too
-       (as for the centres' distance above);
-    2. the same golden-section search as :func:`obstacle_gap`, stopped after
-       ``k`` of its 60 iterations (:data:`GAP_STAGES`).  Its value ``U`` per edge is
-       what the full search has after ``k`` iterations, computed by the same code on
-       the same points; the search keeps the lower of its two interior values, so the
-       full result is never above ``U``: ``U < min_gap`` is a rejection, exactly.  The
-       distance along an edge of length ``L`` is ``L``-Lipschitz in ``t`` and convex
-       (a convex obstacle), so its minimiser lies in the bracket of width
-       ``golden**k`` and the full result is at least ``U - L golden**k``: above
-       ``min_gap`` (with :data:`GAP_SLACK` for rounding) it is an acceptance;
-    3. otherwise the exact :func:`obstacle_gap`.
+    ``|c_a - c_b|`` less the radii of spheres (a centre is a point of its obstacle), and for
+    two polytopes at most the distance of one's centre to the other (0 where inside).  Only
+    between those bounds (with :data:`GAP_SLACK` for rounding) is :func:`obstacle_gap`
+    computed; it is exact (closed-form segment distances) and never below the true gap,
+    which is at least the lower bound above, so each shortcut gives its decision.
     """
     from ..world.obstacles import Box, Rectangle, Sphere
 
@@ -330,29 +315,12 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     centre = math.dist(a.center.tolist(), b.center.tolist())
     if centre - a.bounding_radius - b.bounding_radius >= min_gap + GAP_SLACK:
         return True
-    spheres = isinstance(a, Sphere) + isinstance(b, Sphere)
-    # a centre is a point of its obstacle: the gap is at most the centres' distance (less the radii of
-    # spheres); for two polytopes the full search ends within ~1e-13 m above max(true gap, 0)
     near = centre - (a.radius if isinstance(a, Sphere) else 0.0) - (b.radius if isinstance(b, Sphere) else 0.0)
     if max(near, 0.0) < min_gap - GAP_SLACK:
         return False
-    if spheres:
-        return obstacle_gap(a, b) >= min_gap
-    if max(min(float(b.signed_distance(a.center)), float(a.signed_distance(b.center))), 0.0) < min_gap - GAP_SLACK:
+    if not (isinstance(a, Sphere) or isinstance(b, Sphere)) and max(
+            min(float(b.signed_distance(a.center)), float(a.signed_distance(b.center))), 0.0) < min_gap - GAP_SLACK:
         return False
-    edges = [(q, *_edges(p)) for p, q in ((a, b), (b, a))]
-    lengths = [np.linalg.norm(e1 - e0, axis=1) for _q, e0, e1 in edges]
-    for k in GAP_STAGES:
-        width = _GOLDEN_RATIO ** k * (1.0 + 1e-9)
-        upper, lower = math.inf, math.inf
-        for (q, e0, e1), L in zip(edges, lengths):
-            u = np.asarray(q.segment_distance(e0, e1, iterations=k), dtype=float)
-            upper = min(upper, float(np.min(u)))
-            lower = min(lower, float(np.min(u - L * width)))
-        if upper < min_gap:
-            return False  # the full search ends at or below upper
-        if lower - GAP_SLACK >= min_gap:
-            return True
     return obstacle_gap(a, b) >= min_gap
 
 

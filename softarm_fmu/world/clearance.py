@@ -516,6 +516,12 @@ def min_tube_clearance(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: Arra
     return np.take_along_axis(c.distance, idx[..., None], axis=-1)[..., 0], idx
 
 
+def _coarse_samples(n_samples: int) -> int:
+    """Samples of :func:`tube_closest`'s coarse pass: every 4th of the ``n_samples`` (their arc
+    lengths ``l j / (n - 1)`` are then the same numbers, so the same points), 0 if they are not."""
+    return (n_samples - 1) // 4 + 1 if (n_samples - 1) % 4 == 0 and n_samples > 5 else 0
+
+
 #: Margin [m] above the best sampled distance within which :func:`tube_closest` still refines
 #: a configuration: far above the rounding of the distances, so an unrefined one is never a tie.
 _CLOSEST_MARGIN = 1e-12
@@ -532,7 +538,9 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
     sampled obstacle's configuration whose proven lower bound (the samples' 1-Lipschitz
     bound) exceeds the best distance sampled anywhere (plus :data:`_CLOSEST_MARGIN`) is
     never the minimum, and every kernel computes per configuration, so the others' values
-    are those of the full computation.  Spheres are closed form and computed everywhere.
+    are those of the full computation.  The same bound from a coarse pass (every 4th
+    sample, :func:`_coarse_samples`) first excludes the configurations that need no fine
+    samples at all.  Spheres are closed form and computed everywhere.
 
     Returns
     -------
@@ -557,7 +565,8 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
     d = np.full((P, M), np.inf)
     s = np.zeros((P, M))
     upper = np.inf
-    sampled = []
+    coarse = []
+    n_coarse = _coarse_samples(n_samples)
     for m, ob in enumerate(obstacles):
         if isinstance(ob, Sphere):
             sm, dm, _, _, _ = _sphere_min(ob.center, ob.radius, bx_, by_, k_, p_, l_)
@@ -565,14 +574,25 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
             upper = min(upper, float(np.min(dm)))
         else:
             f = _sd_kernel(ob)
-            fj, h, lb, cphi, sphi = _sample(f, bx_, by_, k_, p_, l_, n_samples)
+            if n_coarse:
+                fj, _, lb, _, _ = _sample(f, bx_, by_, k_, p_, l_, n_coarse)
+            else:
+                fj, lb = np.zeros((P, 1)), np.full(P, -np.inf)
             upper = min(upper, float(np.min(fj)))
-            sampled.append((m, f, fj, h, lb, cphi, sphi))
-    for m, f, fj, h, lb, cphi, sphi in sampled:
+            coarse.append((m, f, lb))
+    sampled = []
+    for m, f, lb in coarse:  # the fine samples where the coarse bound does not exclude the minimum
         rows = np.flatnonzero(lb <= upper + _CLOSEST_MARGIN)
+        if rows.size == 0:
+            continue
+        fj, h, lb, cphi, sphi = _sample(f, bx_[rows], by_[rows], k_[rows], p_[rows], l_[rows], n_samples)
+        upper = min(upper, float(np.min(fj)))
+        sampled.append((m, f, rows, fj, h, lb, cphi, sphi))
+    for m, f, rows0, fj, h, lb, cphi, sphi in sampled:
+        keep = np.flatnonzero(lb <= upper + _CLOSEST_MARGIN)
+        rows, fj, h, lb, cphi, sphi = rows0[keep], fj[keep], h[keep], lb[keep], cphi[keep], sphi[keep]
         if rows.size:
-            sm, dm, _ = _refine_sampled(f, bx_[rows], by_[rows], k_[rows], cphi[rows], sphi[rows], fj[rows],
-                                        h[rows], lb[rows], n_brackets, tol)
+            sm, dm, _ = _refine_sampled(f, bx_[rows], by_[rows], k_[rows], cphi, sphi, fj, h, lb, n_brackets, tol)
             d[rows, m], s[rows, m] = dm, sm
     dr = d - r
     k, m = np.unravel_index(int(np.argmin(dr)), dr.shape)

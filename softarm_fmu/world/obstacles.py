@@ -12,8 +12,19 @@ negative for a rectangle, which has zero thickness: a point can only touch
 it.  Because a point can pass *through* a plate between two samples without
 its sampled distance ever reaching zero, :meth:`Obstacle.segment_distance`
 gives the exact minimum (signed) distance over straight segments between
-samples: the (signed) distance to a convex set is a convex function along a
-line, so a golden-section search finds its minimum.
+samples.  The (signed) distance to a convex set is a convex function along a
+line.  For the three solids here it is also piecewise simple along a segment
+``a + t (b - a)``: in the obstacle's frame (axes ``R``, half sizes ``h``; a
+rectangle is a box of zero thickness, a sphere a point of radius ``R``) each
+coordinate ``x_i(t)`` is linear, the squared distance outside is
+``sum_i max(|x_i| - h_i, 0)^2`` (a quadratic on each interval between the
+breakpoints ``x_i = +-h_i``) and the signed distance inside a box is
+``max_i(|x_i| - h_i)`` (linear between its kinks).  So the minimiser is an end
+point, a breakpoint, a kink, or the vertex of one of the quadratics, all in
+closed form; :func:`segment_candidates` lists them and the minimum of
+``signed_distance`` over those points is the exact minimum (to rounding: every
+candidate is a point of the segment, so it is never below it).  Any other
+:class:`Obstacle` gets a golden-section search (:func:`golden_segment_distance`).
 """
 from __future__ import annotations
 
@@ -27,6 +38,8 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ParameterError
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+_EYE3 = np.eye(3)
+_ZERO3 = np.zeros(3)
 
 
 def _vec3(x: ArrayLike, what: str) -> NDArray[np.float64]:
@@ -81,11 +94,11 @@ class Obstacle:
         """
         raise NotImplementedError
 
-    def segment_distance(self, a: ArrayLike, b: ArrayLike, iterations: int = 60) -> NDArray[np.float64]:
+    def segment_distance(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
         """Minimum signed distance to the obstacle over segments ``a[i] -> b[i]``.
 
-        Golden-section search on the convex function ``t -> sd(a + t (b - a))``
-        (``iterations`` = 60 shrinks the bracket by ``0.618**60 ~ 3e-13``).
+        Exact (closed form, see the module docstring) for spheres, rectangles and boxes;
+        a golden-section search (:func:`golden_segment_distance`) for any other obstacle.
 
         Parameters
         ----------
@@ -98,31 +111,128 @@ class Obstacle:
         """
         a = np.asarray(a, dtype=float)
         b = np.asarray(b, dtype=float)
+        frame = self._segment_frame()
+        if frame is None:
+            return golden_segment_distance(self, a, b)
         single = a.ndim == 1
         a2 = np.atleast_2d(a)
         d = np.atleast_2d(b) - a2
-        lo = np.zeros(len(a2))
-        hi = np.ones(len(a2))
-        t1 = hi - _GOLDEN * (hi - lo)
-        t2 = lo + _GOLDEN * (hi - lo)
-        f1 = np.asarray(self.signed_distance(a2 + t1[:, None] * d))
-        f2 = np.asarray(self.signed_distance(a2 + t2[:, None] * d))
-        for _ in range(iterations):
-            left = f1 < f2  # the minimum lies in [lo, t2]
-            hi = np.where(left, t2, hi)
-            lo = np.where(left, lo, t1)
-            keep_t = np.where(left, t1, t2)  # the interior point that survives
-            keep_f = np.where(left, f1, f2)
-            new_t = np.where(left, hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo))
-            new_f = np.asarray(self.signed_distance(a2 + new_t[:, None] * d))
-            t1 = np.where(left, new_t, keep_t)
-            f1 = np.where(left, new_f, keep_f)
-            t2 = np.where(left, keep_t, new_t)
-            f2 = np.where(left, keep_f, new_f)
-        fa = np.asarray(self.signed_distance(a2))
-        fb = np.asarray(self.signed_distance(a2 + d))
-        out = np.minimum(np.minimum(f1, f2), np.minimum(fa, fb))
+        t = segment_candidates(a2, d, *frame)                                  # (N, K)
+        pts = a2[:, None, :] + t[:, :, None] * d[:, None, :]
+        out = np.min(np.asarray(self.signed_distance(pts), dtype=float).reshape(t.shape), axis=1)
         return out[0] if single else out
+
+    def _segment_frame(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool] | None:
+        """``(center, axes (3, 3) rows, half sizes (3,), solid)`` of the obstacle's own frame, for
+        :func:`segment_candidates`; ``None``: no closed form (golden-section search)."""
+        return None
+
+
+#: Golden-section iterations of :func:`golden_segment_distance` (bracket ``0.618**60 ~ 3e-13``).
+GOLDEN_ITERATIONS = 60
+
+
+def golden_segment_distance(ob: Obstacle, a: ArrayLike, b: ArrayLike,
+                            iterations: int = GOLDEN_ITERATIONS) -> NDArray[np.float64]:
+    """Minimum of ``ob.signed_distance`` over segments ``a[i] -> b[i]`` by golden-section search.
+
+    For any convex obstacle (the function is convex along the segment); ``iterations``
+    shrink the bracket by ``0.618**iterations``.  The value is the smallest of the search's
+    last two interior points and the end points, so it is never below the exact minimum.
+
+    Parameters
+    ----------
+    ob : Obstacle
+    a, b : array_like, shape (N, 3) or (3,)
+        Segment end points.
+    iterations : int
+
+    Returns
+    -------
+    ndarray, shape (N,) (or a 0-d array for a single segment)
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    single = a.ndim == 1
+    a2 = np.atleast_2d(a)
+    d = np.atleast_2d(b) - a2
+    lo = np.zeros(len(a2))
+    hi = np.ones(len(a2))
+    t1 = hi - _GOLDEN * (hi - lo)
+    t2 = lo + _GOLDEN * (hi - lo)
+    f1 = np.asarray(ob.signed_distance(a2 + t1[:, None] * d))
+    f2 = np.asarray(ob.signed_distance(a2 + t2[:, None] * d))
+    for _ in range(iterations):
+        left = f1 < f2  # the minimum lies in [lo, t2]
+        hi = np.where(left, t2, hi)
+        lo = np.where(left, lo, t1)
+        keep_t = np.where(left, t1, t2)  # the interior point that survives
+        keep_f = np.where(left, f1, f2)
+        new_t = np.where(left, hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo))
+        new_f = np.asarray(ob.signed_distance(a2 + new_t[:, None] * d))
+        t1 = np.where(left, new_t, keep_t)
+        f1 = np.where(left, new_f, keep_f)
+        t2 = np.where(left, keep_t, new_t)
+        f2 = np.where(left, keep_f, new_f)
+    fa = np.asarray(ob.signed_distance(a2))
+    fb = np.asarray(ob.signed_distance(a2 + d))
+    out = np.minimum(np.minimum(f1, f2), np.minimum(fa, fb))
+    return out[0] if single else out
+
+
+def _state_matrices() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The 26 outside states ``sigma`` in {-1, 0, 1}^3 \\ {0} (below, between, above each face pair)
+    and their masks ``|sigma|``."""
+    s = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)],
+                 dtype=float)
+    return s, np.abs(s)
+
+
+_SIGMA, _ACTIVE = _state_matrices()
+#: Index pairs and sign pairs of the kinks of ``max_i(|x_i| - h_i)`` inside a box.
+_PAIRS = np.array([(i, j) for i in range(3) for j in range(i + 1, 3)])
+_SIGNS = np.array([(si, sj) for si in (-1.0, 1.0) for sj in (-1.0, 1.0)])
+
+
+def _sum3(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``x[..., 0] + x[..., 1] + x[..., 2]``, in that order."""
+    return x[..., 0] + x[..., 1] + x[..., 2]
+
+
+def segment_candidates(a: NDArray[np.float64], d: NDArray[np.float64], center: NDArray[np.float64],
+                       axes: NDArray[np.float64], half: NDArray[np.float64], solid: bool) -> NDArray[np.float64]:
+    """Parameters ``t`` in [0, 1] among which ``a + t d`` holds the segment's closest point to a box.
+
+    The box has centre ``center``, axes the rows of ``axes`` and half sizes ``half``
+    (zero along an axis: a rectangle; all zero: a point, e.g. a sphere's centre).  With
+    ``x_i(t) = a'_i + t d'_i`` the coordinates in its frame, the candidates are
+    ``t = 0, 1``; the breakpoints ``x_i = +-h_i``; for each of the 26 outside states
+    ``sigma`` (``x_i`` below, between or above its face pair) the vertex of
+    ``sum_{sigma_i != 0} (x_i - sigma_i h_i)^2``,
+    ``t = -sum (a'_i - sigma_i h_i) d'_i / sum d'_i^2``; and for a solid the kinks of
+    ``max_i(|x_i| - h_i)``: ``x_i = 0`` and ``s_i x_i - h_i = s_j x_j - h_j``.  Undefined
+    ones (a zero denominator) become 0; all are clipped to [0, 1].
+
+    Returns
+    -------
+    ndarray, shape (N, K)
+    """
+    # every product and sum written out per element (no BLAS: a row's values do not depend on N)
+    al = _sum3((a - center)[:, None, :] * axes[None])                           # (N, 3)
+    dl = _sum3(d[:, None, :] * axes[None])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = -(_sum3((al * dl)[:, None, :] * _ACTIVE[None] - dl[:, None, :] * (_SIGMA * half)[None])
+                   / _sum3((dl * dl)[:, None, :] * _ACTIVE[None]))              # (N, 26)
+        parts = [np.zeros((len(a), 1)), np.ones((len(a), 1)), (half - al) / dl, (-half - al) / dl, vertex]
+        if solid:
+            i, j = _PAIRS[:, 0], _PAIRS[:, 1]
+            si, sj = _SIGNS[:, 0][:, None], _SIGNS[:, 1][:, None]                  # (4, 1) x (3,) pairs
+            num = (half[i] - half[j])[None, None, :] - si[None] * al[:, None, i] + sj[None] * al[:, None, j]
+            den = si[None] * dl[:, None, i] - sj[None] * dl[:, None, j]
+            parts += [-al / dl, (num / den).reshape(len(a), -1)]
+        t = np.concatenate(parts, axis=1)
+    t[~np.isfinite(t)] = 0.0
+    return np.clip(t, 0.0, 1.0)
 
 
 @dataclass
@@ -158,6 +268,9 @@ class Sphere(Obstacle):
         safe = np.where(n > 0, n, 1.0)
         u = np.where(n > 0, d / safe, np.array([1.0, 0.0, 0.0]))
         return self.center + self.radius * u
+
+    def _segment_frame(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool]:
+        return self.center, _EYE3, _ZERO3, False  # a point; the radius is in signed_distance
 
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64] | float:
         p = np.asarray(points, dtype=float)
@@ -232,6 +345,9 @@ class Rectangle(Obstacle):
         b = np.clip(d @ self.v, -self._h[1], self._h[1])
         return self.center + a[..., None] * self.u + b[..., None] * self.v
 
+    def _segment_frame(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool]:
+        return self.center, np.array([self.u, self.v, self.normal]), np.array([*self._h, 0.0]), False
+
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64] | float:
         p = np.asarray(points, dtype=float)
         return np.linalg.norm(p - self.closest_point(p), axis=-1)
@@ -294,6 +410,9 @@ class Box(Obstacle):
             np.put_along_axis(onface, k, face, axis=-1)
             q = np.where(inside[..., None], onface.reshape(d.shape), q)
         return self.center + q
+
+    def _segment_frame(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool]:
+        return self.center, _EYE3, self._half, True
 
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64] | float:
         p = np.asarray(points, dtype=float)
