@@ -270,3 +270,73 @@ def test_arc_points_match_fmu_body(fmu_sweep: dict[str, np.ndarray]) -> None:
     l = fmu_sweep["length"]
     tip = arc_points(q[:, 0], q[:, 1], fmu_sweep["kappa"], fmu_sweep["phi"], l)
     assert_allclose(tip, fmu_sweep["x_tip"], rtol=0, atol=1e-12)
+
+
+def _random_configs(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
+    return (rng.uniform(-0.1, 0.1, n), rng.uniform(-0.1, 0.1, n), rng.uniform(0.0, 12.0, n) * (rng.uniform(size=n) > 0.1),
+            rng.uniform(-math.pi, math.pi, n), rng.uniform(0.05, 0.4, n))
+
+
+@pytest.mark.parametrize("ob_name", ["plate_fig5", "plate_tilted", "box", "box_high"])
+def test_gradient_kernel_is_the_derivative_of_the_distance(ob_name: str) -> None:
+    """grad sd of the end-point proof against central differences of the obstacle's own signed distance."""
+    from softarm_fmu.world.clearance import _grad_kernel
+
+    ob = OBSTACLES[ob_name]
+    rng = np.random.default_rng(4)
+    p = ob.center + rng.uniform(-0.3, 0.3, (400, 3))
+    p = p[np.asarray(ob.signed_distance(p)) > 1e-3]
+    g = np.stack(_grad_kernel(ob)(p[:, 0], p[:, 1], p[:, 2]), axis=-1)
+    eps = 1e-7
+    fd = np.stack([(ob.signed_distance(p + eps * e) - ob.signed_distance(p - eps * e)) / (2 * eps)
+                   for e in np.eye(3)], axis=-1)
+    assert_allclose(g, fd, rtol=0, atol=1e-6)
+    assert_allclose(np.linalg.norm(g, axis=1), 1.0, rtol=0, atol=1e-12)
+    # on the surface / inside: no gradient, so no proof
+    inside = np.asarray(ob.center, dtype=float)[None, :]
+    assert np.isnan(_grad_kernel(ob)(inside[:, 0], inside[:, 1], inside[:, 2])[0]).all() or ob_name.startswith("plate")
+
+
+@pytest.mark.parametrize("ob_name", ["plate_fig5", "plate_tilted", "box", "box_high"])
+def test_end_point_proof_is_sound(ob_name: str) -> None:
+    """Every end bracket the tangent-plane proof accepts has no point below its end (dense sampling of the
+    bracket with the obstacle's own signed distance, to rounding); and it accepts many."""
+    from softarm_fmu.world.clearance import _end_is_minimum, _grad_kernel
+
+    ob = OBSTACLES[ob_name]
+    rng = np.random.default_rng(9)
+    bx, by, k, phi, l = _random_configs(rng, 3000)
+    h = l / 32
+    accepted = 0
+    for at_start in (True, False):
+        s = np.zeros_like(l) if at_start else l
+        ok = _end_is_minimum(_grad_kernel(ob), bx, by, k, np.cos(phi), np.sin(phi), s, h,
+                             np.full(l.shape, at_start))
+        idx = np.flatnonzero(ok)
+        accepted += idx.size
+        t = np.linspace(0.0, 1.0, 2001)
+        for i in idx[:300]:
+            ss = (t * h[i]) if at_start else (l[i] - t * h[i])
+            d = ob.signed_distance(arc_points(bx[i], by[i], k[i], phi[i], ss))
+            assert np.min(d) >= d[0] - 1e-15, (i, at_start, float(d[0] - np.min(d)))
+    assert accepted > 200  # of 6000 (random arcs; in the bench most end brackets are proven)
+
+
+def test_obstacle_clearances_are_clearances_per_obstacle() -> None:
+    """The per-obstacle distances the bench and the metrics share: their minimum over the obstacles is
+    clearances() with min_signed_distance, bit for bit."""
+    from types import SimpleNamespace
+
+    from softarm_fmu.evaluation.metrics import clearances, obstacle_clearances
+    from softarm_fmu.world.obstacles import min_signed_distance
+
+    rng = np.random.default_rng(2)
+    x = rng.uniform(-0.2, 0.3, (300, 3))
+    body = rng.uniform(-0.2, 0.3, (300, 11, 3))
+    rec = SimpleNamespace(x_tip=x, body=body)
+    obs = list(OBSTACLES.values())
+    d_tip, d_body = obstacle_clearances(rec, obs, 0.015)
+    ref_tip, ref_body = clearances(rec, lambda p: min_signed_distance(obs, p), 0.015)
+    assert d_tip.shape == (len(obs), 300) and d_body.shape == (len(obs), 300, 11)
+    np.testing.assert_array_equal(np.min(d_tip, axis=0), ref_tip)
+    np.testing.assert_array_equal(np.min(d_body, axis=0), ref_body)

@@ -70,6 +70,7 @@ __all__ = [
     "current_goal_index",
     "geometric_goals_reached",
     "clearances",
+    "obstacle_clearances",
     "wilson_interval",
     "sign_test",
     "TubeContact",
@@ -338,6 +339,29 @@ def _num(x: float | None) -> float | None:
         return None
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def obstacle_clearances(rec: Any, obstacles: Sequence[Any], r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distances of the tip and of the backbone (minus ``r``) to each obstacle, per sample.
+
+    Returns
+    -------
+    d_tip : (M, n) array
+        ``obstacles[j].signed_distance`` of the tip samples.
+    d_body : (M, n, K) array
+        Of the backbone samples, minus ``r``.  The minimum over the first axis of both is
+        :func:`clearances` with :func:`~softarm_fmu.world.obstacles.min_signed_distance`,
+        value for value (a minimum and ``- r`` commute exactly).
+    """
+    x = np.asarray(rec.x_tip, dtype=float)
+    body = np.asarray(rec.body, dtype=float)
+    M, n = len(obstacles), len(x)
+    d_tip = np.empty((M, n))
+    d_body = np.empty((M,) + body.shape[:2])
+    for j, ob in enumerate(obstacles):
+        d_tip[j] = np.asarray(ob.signed_distance(x), dtype=float).reshape(n)
+        d_body[j] = np.asarray(ob.signed_distance(body.reshape(-1, 3)), dtype=float).reshape(body.shape[:2]) - r
+    return d_tip, d_body
 
 
 def clearances(rec: Any, signed_distance: Callable[[np.ndarray], np.ndarray],

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..controller.core import PlantInfo
 from ..errors import ParameterError, RunIncomplete
-from ..evaluation.metrics import clearances, compute_metrics
+from ..evaluation.metrics import compute_metrics, obstacle_clearances
 from ..fmi import FMUFile, load_fmu
 from ..world.scenario import DEFAULT_TOLERANCE
 from .cosim import CosimResult, simulate
@@ -58,6 +58,9 @@ class RunOutcome:
     controller: str
     d_tip: np.ndarray | None = None
     d_body: np.ndarray | None = None
+    #: Per obstacle: ``(d_tip (M, n), d_body (M, n, K))``
+    #: (:func:`~softarm_fmu.evaluation.metrics.obstacle_clearances`); ``None`` without obstacles.
+    obstacle_distances: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def _load_scenario(scenario: Any) -> Any:
@@ -127,15 +130,6 @@ def _fmu_file(fmu: str | Path | FMUFile | None, fmi: int | str) -> FMUFile:
 
         fmu = build_fmu(int(fmi))
     return load_fmu(fmu)
-
-
-def _signed_distance(obstacles: Sequence[Any]) -> Callable[[np.ndarray], np.ndarray] | None:
-    if not obstacles:
-        return None
-    from ..world.obstacles import min_signed_distance
-
-    obs = list(obstacles)
-    return lambda pts: min_signed_distance(obs, pts)
 
 
 @dataclass(frozen=True)
@@ -242,7 +236,6 @@ def execute(
 
 def _outcome(res: CosimResult, sc: Any, gains: Any, controller: str, extra: dict[str, Any]) -> RunOutcome:
     goals, tol = goals_arrays(sc)
-    sd = _signed_distance(sc.obstacles)
     plant = res.plant
     rec = res.rec
     if plant is None or rec.n == 0:
@@ -250,7 +243,8 @@ def _outcome(res: CosimResult, sc: Any, gains: Any, controller: str, extra: dict
              "wall_time_s": res.wall_time_s, **extra}
         return RunOutcome(m, res, sc, gains, controller)
     extra = {**extra, "plant_values": dict(res.plant_values)}  # as the FMU holds them
-    dist = clearances(rec, sd, plant.r) if sd is not None else None
+    per = obstacle_clearances(rec, sc.obstacles, plant.r) if sc.obstacles else None
+    dist = (np.min(per[0], axis=0), np.min(per[1], axis=0)) if per is not None else None
     m = compute_metrics(
         rec, res.dt, goals, tol, scenario=sc.name, controller=controller, r=plant.r, l0=plant.l0,
         q_min=plant.q_min, q_max=plant.q_max, r_gl=float(gains.r_gl), r_l=float(gains.r_l),
@@ -260,7 +254,7 @@ def _outcome(res: CosimResult, sc: Any, gains: Any, controller: str, extra: dict
     d_tip = d_body = None
     if dist is not None:
         d_tip, d_body = dist[0], np.min(dist[1], axis=1)
-    return RunOutcome(m, res, sc, gains, controller, d_tip=d_tip, d_body=d_body)
+    return RunOutcome(m, res, sc, gains, controller, d_tip=d_tip, d_body=d_body, obstacle_distances=per)
 
 
 def run_scenario(

@@ -46,7 +46,7 @@ import numpy as np
 from ..evaluation.environments import environment_dict, generate, resolve_spec
 from ..errors import ParameterError, RunInterrupted, SoftArmError
 from ..controller.gains import Gains
-from ..evaluation.metrics import STALL_SPEED_M_S, STALL_TIME_S, wilson_interval
+from ..evaluation.metrics import STALL_SPEED_M_S, STALL_TIME_S, obstacle_clearances, wilson_interval
 
 __all__ = [
     "run_one",
@@ -266,13 +266,15 @@ def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
     tip_path_min = math.inf
     body_worst = (math.inf, -1)  # (clearance, backbone index)
     tip_hit = body_hit = False
+    per = getattr(outcome, "obstacle_distances", None)
+    if per is None:
+        per = obstacle_clearances(rec, sc.obstacles, r)
     for j, ob in enumerate(sc.obstacles):
-        d_tip = np.asarray(ob.signed_distance(x), dtype=float).reshape(n)
+        d_tip, d_body = per[0][j], per[1][j]
         if n > 1:
             seg_min, touch = path_segment_distance(ob, x, d_tip)
         else:
             seg_min, touch = float(np.min(d_tip)), np.zeros(0, dtype=bool)
-        d_body = np.asarray(ob.signed_distance(body.reshape(-1, 3)), dtype=float).reshape(body.shape[:2]) - r
         tip_path_min = min(tip_path_min, seg_min, float(np.min(d_tip)))
         t_hit = bool(np.min(d_tip) < 0.0 or seg_min <= TOUCH_M)
         b_hit = bool(np.min(d_body) < 0.0)

@@ -64,7 +64,10 @@ of ``f`` are ``>= -kappa``); at any local minimiser ``s0`` this gives
 ``f(t) >= f(s0) - kappa (t - s0)^2 / 2``, so even a second local minimum
 inside the same bracket (width ``2h``) can be lower by at most
 ``2 kappa h^2``.  Measured against brute force (1e5 samples + refinement),
-the refined results agree to ~1e-12 m (tests/test_clearance.py).
+the refined results agree to ~1e-12 m (tests/test_clearance.py).  A bracket at an arc
+end is not searched where the obstacle's tangent plane at the end point proves that no
+point of the bracket is nearer (``sd`` is convex; :func:`_end_is_minimum`): its result is
+the end sample itself, where a search would wander by rounding at most.
 
 All functions broadcast the configuration arguments ``bx, by, kappa, phi, l``
 (any common shape ``S``, e.g. ``(T,)`` for a recording) and return arrays of
@@ -231,6 +234,45 @@ def _sd_kernel(ob: Obstacle) -> SdFn:
     return sd_generic
 
 
+GradFn = Callable[[Floats, Floats, Floats], tuple[Floats, Floats, Floats]]
+
+
+def _grad_kernel(ob: Obstacle) -> GradFn | None:
+    """``(X, Y, Z) -> grad sd`` where ``sd > 0`` (there the distance to a convex set is
+    differentiable, its gradient the unit vector from the closest point), NaN elsewhere; ``None``
+    for an obstacle without one (its end brackets are always searched)."""
+    if isinstance(ob, Rectangle):
+        cx, cy, cz = (float(v) for v in ob.center)
+        ux, uy, uz = (float(v) for v in ob.u)
+        vx, vy, vz = (float(v) for v in ob.v)
+        ha, hb = 0.5 * float(ob.size[0]), 0.5 * float(ob.size[1])
+
+        def grad_rect(X: Floats, Y: Floats, Z: Floats) -> tuple[Floats, Floats, Floats]:
+            dx, dy, dz = X - cx, Y - cy, Z - cz
+            a = np.minimum(np.maximum(dx * ux + dy * uy + dz * uz, -ha), ha)
+            b = np.minimum(np.maximum(dx * vx + dy * vy + dz * vz, -hb), hb)
+            ex, ey, ez = dx - a * ux - b * vx, dy - a * uy - b * vy, dz - a * uz - b * vz
+            n = np.sqrt(ex * ex + ey * ey + ez * ez)
+            k = np.where(n > 0.0, 1.0 / np.where(n > 0.0, n, 1.0), np.nan)
+            return ex * k, ey * k, ez * k
+
+        return grad_rect
+    if isinstance(ob, Box):
+        cx, cy, cz = (float(v) for v in ob.center)
+        hx, hy, hz = (0.5 * float(v) for v in ob.size)
+
+        def grad_box(X: Floats, Y: Floats, Z: Floats) -> tuple[Floats, Floats, Floats]:
+            dx, dy, dz = X - cx, Y - cy, Z - cz
+            ox, oy, oz = (np.maximum(np.abs(dx) - hx, 0.0), np.maximum(np.abs(dy) - hy, 0.0),
+                          np.maximum(np.abs(dz) - hz, 0.0))
+            n = np.sqrt(ox * ox + oy * oy + oz * oz)
+            k = np.where(n > 0.0, 1.0 / np.where(n > 0.0, n, 1.0), np.nan)
+            return np.sign(dx) * ox * k, np.sign(dy) * oy * k, np.sign(dz) * oz * k
+
+        return grad_box
+    return None
+
+
 # -- per-obstacle kernels on flat configuration arrays (P,) -----------------
 
 def _sphere_min(c: Floats, rad: float, bx: Floats, by: Floats, kappa: Floats, phi: Floats,
@@ -363,10 +405,42 @@ def _sample(f: SdFn, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floa
     return fj, h, lb, cphi, sphi
 
 
+def _end_is_minimum(grad: GradFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats, sphi: Floats,
+                    s: Floats, h: Floats, at_start: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Brackets at an arc end ``s`` (``0`` where ``at_start``, else ``l``) of width ``h`` whose
+    minimum is that end.
+
+    ``sd`` is convex, so at a point ``p0 = p(s)`` where it is differentiable (``sd > 0``) it lies
+    above its tangent plane everywhere: ``f(s') >= f(s) + g . (p(s') - p0)``, ``g = grad sd(p0)``.
+    A distance ``delta`` into the bracket, ``p(s') - p0 = (t sin(kappa delta) + N (1 - cos(kappa
+    delta))) / kappa`` with ``t = +-p'(s)`` pointing into it and ``N = p''(s) / kappa``, so the
+    bound is ``(g.t sin + g.N (1 - cos)) / kappa``; divided by ``sin > 0`` it is
+    ``g.t + g.N tan(kappa delta / 2)``, linear in the tangent, so it is ``>= 0`` over the whole
+    bracket iff ``g.t >= 0`` and ``g.t + g.N tan(kappa h / 2) >= 0`` (for ``kappa h < 3``; at
+    ``kappa = 0`` the bound is ``g.t delta``).  Then no point of the bracket is below the end,
+    and its end sample is its minimum (a search returns it to within rounding).
+    """
+    X, Y, Z = _arc_xyz(bx, by, kappa, cphi, sphi, s)
+    th = kappa * s
+    st, ct = np.sin(th), np.cos(th)
+    gx, gy, gz = grad(X, Y, Z)
+    ge = gx * cphi + gy * sphi
+    gt = ge * st + gz * ct                                           # g . p'(s)
+    gn = ge * ct - gz * st                                           # g . p''(s) / kappa
+    into = np.where(at_start, gt, -gt)
+    half = 0.5 * kappa * h
+    ok = (into >= 0.0) & (into + gn * np.tan(np.minimum(half, 1.5)) >= 0.0) & (half < 1.5)
+    return ok & np.isfinite(gt)
+
+
 def _refine_sampled(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats, sphi: Floats,
-                    fj: Floats, h: Floats, lb: Floats, n_brackets: int, tol: float
-                    ) -> tuple[Floats, Floats, Floats]:
-    """The refinement stage of :func:`_sampled_min` on sampled rows: ``s*, distance, bound``."""
+                    fj: Floats, h: Floats, lb: Floats, n_brackets: int, tol: float,
+                    grad: GradFn | None = None) -> tuple[Floats, Floats, Floats]:
+    """The refinement stage of :func:`_sampled_min` on sampled rows: ``s*, distance, bound``.
+
+    With ``grad`` (:func:`_grad_kernel`), a bracket at an arc end that :func:`_end_is_minimum`
+    proves to have its minimum there is not searched: its result is its end sample.
+    """
     n_samples = fj.shape[1]
     # sampled local minima (ends have one neighbour), the n_brackets lowest
     pad = np.pad(fj, ((0, 0), (1, 1)), constant_values=np.inf)
@@ -384,9 +458,18 @@ def _refine_sampled(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats
     rows, cols = np.nonzero(valid)
     hr = h[rows]
     jr, jmr, jpr = j[rows, cols], jm[rows, cols], jp[rows, cols]
-    xr, fr = _refine_triples(
-        f, bx[rows], by[rows], kappa[rows], cphi[rows, 0], sphi[rows, 0],
-        jmr * hr, jr * hr, jpr * hr, fj[rows, jmr], fx[rows, cols], fj[rows, jpr], tol)
+    xr, fr = jr * hr, fx[rows, cols]
+    search = np.ones(rows.size, dtype=bool)
+    end = np.flatnonzero((jr == 0) | (jr == n_samples - 1))
+    if grad is not None and end.size:
+        re = rows[end]
+        search[end] = ~_end_is_minimum(grad, bx[re], by[re], kappa[re], cphi[re, 0], sphi[re, 0], xr[end],
+                                       hr[end], jr[end] == 0)
+    w, rw = np.flatnonzero(search), rows[search]
+    if w.size:
+        xr[w], fr[w] = _refine_triples(
+            f, bx[rw], by[rw], kappa[rw], cphi[rw, 0], sphi[rw, 0],
+            jmr[w] * hr[w], xr[w], jpr[w] * hr[w], fj[rw, jmr[w]], fr[w], fj[rw, jpr[w]], tol)
     x = np.zeros_like(fx)
     fx = np.full_like(fx, np.inf)
     x[rows, cols], fx[rows, cols] = xr, fr
@@ -398,10 +481,11 @@ def _refine_sampled(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats
 
 
 def _sampled_min(f: SdFn, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floats,
-                 n_samples: int, n_brackets: int, tol: float) -> tuple[Floats, Floats, Floats]:
+                 n_samples: int, n_brackets: int, tol: float,
+                 grad: GradFn | None = None) -> tuple[Floats, Floats, Floats]:
     """Sampling + golden refinement (see module docstring): s*, distance, bound."""
     fj, h, lb, cphi, sphi = _sample(f, bx, by, kappa, phi, l, n_samples)
-    return _refine_sampled(f, bx, by, kappa, cphi, sphi, fj, h, lb, n_brackets, tol)
+    return _refine_sampled(f, bx, by, kappa, cphi, sphi, fj, h, lb, n_brackets, tol, grad)
 
 
 def _one_obstacle(ob: Obstacle, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floats,
@@ -414,7 +498,7 @@ def _one_obstacle(ob: Obstacle, bx: Floats, by: Floats, kappa: Floats, phi: Floa
         pt = np.stack([x, y, z], axis=-1)
     else:
         s, d, bound = _sampled_min(_sd_kernel(ob), bx, by, kappa, phi, l,
-                                   n_samples, n_brackets, tol)
+                                   n_samples, n_brackets, tol, _grad_kernel(ob))
         pt = np.stack(_arc_xyz(bx, by, kappa, np.cos(phi), np.sin(phi), s), axis=-1)
     return d, s, pt, np.asarray(ob.closest_point(pt), dtype=float).reshape(pt.shape), bound
 
@@ -579,20 +663,21 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
             else:
                 fj, lb = np.zeros((P, 1)), np.full(P, -np.inf)
             upper = min(upper, float(np.min(fj)))
-            coarse.append((m, f, lb))
+            coarse.append((m, f, _grad_kernel(ob), lb))
     sampled = []
-    for m, f, lb in coarse:  # the fine samples where the coarse bound does not exclude the minimum
+    for m, f, grad, lb in coarse:  # the fine samples where the coarse bound does not exclude the minimum
         rows = np.flatnonzero(lb <= upper + _CLOSEST_MARGIN)
         if rows.size == 0:
             continue
         fj, h, lb, cphi, sphi = _sample(f, bx_[rows], by_[rows], k_[rows], p_[rows], l_[rows], n_samples)
         upper = min(upper, float(np.min(fj)))
-        sampled.append((m, f, rows, fj, h, lb, cphi, sphi))
-    for m, f, rows0, fj, h, lb, cphi, sphi in sampled:
+        sampled.append((m, f, grad, rows, fj, h, lb, cphi, sphi))
+    for m, f, grad, rows0, fj, h, lb, cphi, sphi in sampled:
         keep = np.flatnonzero(lb <= upper + _CLOSEST_MARGIN)
         rows, fj, h, lb, cphi, sphi = rows0[keep], fj[keep], h[keep], lb[keep], cphi[keep], sphi[keep]
         if rows.size:
-            sm, dm, _ = _refine_sampled(f, bx_[rows], by_[rows], k_[rows], cphi, sphi, fj, h, lb, n_brackets, tol)
+            sm, dm, _ = _refine_sampled(f, bx_[rows], by_[rows], k_[rows], cphi, sphi, fj, h, lb, n_brackets, tol,
+                                        grad)
             d[rows, m], s[rows, m] = dm, sm
     dr = d - r
     k, m = np.unravel_index(int(np.argmin(dr)), dr.shape)

@@ -40,13 +40,20 @@ from ..errors import ParameterError
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 _EYE3 = np.eye(3)
 _ZERO3 = np.zeros(3)
+#: Corner signs of :meth:`Rectangle.corners`, in order around the rectangle.
+_RECT_SU, _RECT_SV = np.array([-1.0, 1.0, 1.0, -1.0]), np.array([-1.0, -1.0, 1.0, 1.0])
 
 
 def _vec3(x: ArrayLike, what: str) -> NDArray[np.float64]:
     a = np.asarray(x, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
+    if a.shape != (3,) or not all(map(math.isfinite, a.tolist())):
         raise ParameterError(f"{what} must be 3 finite numbers, got {x!r}")
     return a
+
+
+def _norm(a: NDArray[np.float64]) -> float:
+    """``np.linalg.norm`` of a 1-D vector, the same number (``sqrt(a.dot(a))``, as numpy computes it)."""
+    return math.sqrt(float(a.dot(a)))
 
 
 def _cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -232,7 +239,7 @@ def segment_candidates(a: NDArray[np.float64], d: NDArray[np.float64], center: N
             parts += [-al / dl, (num / den).reshape(len(a), -1)]
         t = np.concatenate(parts, axis=1)
     t[~np.isfinite(t)] = 0.0
-    return np.clip(t, 0.0, 1.0)
+    return np.minimum(np.maximum(t, 0.0), 1.0)
 
 
 @dataclass
@@ -310,39 +317,42 @@ class Rectangle(Obstacle):
         self.center = _vec3(self.center, "rectangle center")
         u = _vec3(self.u, "rectangle u")
         v = _vec3(self.v, "rectangle v")
-        for name, a in (("u", u), ("v", v)):
-            if abs(np.linalg.norm(a) - 1.0) > 1e-3:
+        nu = _norm(u)
+        for name, a, na in (("u", u, nu), ("v", v, _norm(v))):
+            if abs(na - 1.0) > 1e-3:
                 raise ParameterError(f"rectangle {name} must be a unit vector, got {a.tolist()} "
-                                     f"(length {np.linalg.norm(a):.6g})")
+                                     f"(length {na:.6g})")
         if abs(float(u @ v)) > 1e-3:
             raise ParameterError(f"rectangle u and v must be perpendicular, got u.v = {float(u @ v):.6g}")
-        u = u / np.linalg.norm(u)
+        u = u / nu
         v = v - (v @ u) * u
-        v = v / np.linalg.norm(v)
+        v = v / _norm(v)
         self.u, self.v = u, v
         s = np.asarray(self.size, dtype=float)
-        if s.shape != (2,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
+        sl = s.tolist() if s.shape == (2,) else []
+        if len(sl) != 2 or not all(math.isfinite(x) and x > 0 for x in sl):
             raise ParameterError(f"rectangle size must be 2 positive numbers, got {self.size!r}")
         self.size = s
         self.normal = _cross3(u, v)
-        self._h = (0.5 * float(s[0]), 0.5 * float(s[1]))
-        self._cuv = tuple(float(x) for x in np.concatenate([self.center, u, v]))
+        self._h = (0.5 * sl[0], 0.5 * sl[1])
+        self._cuv = (*self.center.tolist(), *u.tolist(), *v.tolist())
+        self._rb = float(0.5 * np.hypot(*s))
 
     @property
     def bounding_radius(self) -> float:
-        return float(0.5 * np.hypot(*self.size))
+        return self._rb
 
     def corners(self) -> NDArray[np.float64]:
         """The four corners, shape (4, 3), in order around the rectangle."""
         a, b = 0.5 * self.size
-        return np.array([self.center + su * a * self.u + sv * b * self.v
-                         for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+        return self.center + (_RECT_SU * a)[:, None] * self.u + (_RECT_SV * b)[:, None] * self.v
 
     def closest_point(self, points: ArrayLike) -> NDArray[np.float64]:
         p = np.asarray(points, dtype=float)
         d = p - self.center
-        a = np.clip(d @ self.u, -self._h[0], self._h[0])
-        b = np.clip(d @ self.v, -self._h[1], self._h[1])
+        ha, hb = self._h  # np.minimum(np.maximum(.)): np.clip's values, without its dispatch
+        a = np.minimum(np.maximum(d @ self.u, -ha), ha)
+        b = np.minimum(np.maximum(d @ self.v, -hb), hb)
         return self.center + a[..., None] * self.u + b[..., None] * self.v
 
     def _segment_frame(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool]:
@@ -384,11 +394,12 @@ class Box(Obstacle):
             raise ParameterError(f"box size must be 3 positive numbers, got {self.size!r}")
         self.size = s
         self._half = 0.5 * s
-        self._ch = tuple(float(x) for x in np.concatenate([self.center, self._half]))
+        self._ch = (*self.center.tolist(), *self._half.tolist())
+        self._rb = float(np.linalg.norm(self._half))
 
     @property
     def bounding_radius(self) -> float:
-        return float(np.linalg.norm(self._half))
+        return self._rb
 
     def corners(self) -> NDArray[np.float64]:
         """The eight corners, shape (8, 3)."""
