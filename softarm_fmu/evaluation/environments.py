@@ -124,7 +124,7 @@ OBSTACLE_TRIES = 100
 SENSOR_RANGE = Gains().r_l
 #: Desired tip speed v_d of the default gains (the default duration) [m/s].
 V_D = Gains().v_d
-#: Bracket shrink factor of the golden-section search of segment distances.
+
 
 @dataclass(frozen=True)
 class PaperSpec:
@@ -454,12 +454,13 @@ def _draw_body(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, body0
 
 def _fits(ob: Any, placed: list[Any], keep_out: np.ndarray, tip0: np.ndarray, r: float,
           min_gap: float) -> bool:
-    """The controller-free feasibility rules of one obstacle (module docstring)."""
-    if float(np.min(ob.signed_distance(keep_out))) < r + GOAL_MARGIN:
+    """The controller-free feasibility rules of one obstacle (module docstring); the one that
+    rejects most draws (the gap to those placed) first, as the order does not change the answer."""
+    if not all(gap_at_least(ob, other, min_gap) for other in placed):
         return False
     if float(ob.signed_distance(tip0)) < SENSOR_RANGE + GOAL_MARGIN:
         return False
-    return all(gap_at_least(ob, other, min_gap) for other in placed)
+    return not float(np.min(ob.signed_distance(keep_out))) < r + GOAL_MARGIN
 
 
 def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, body0: np.ndarray,
@@ -475,11 +476,7 @@ def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, bod
             ob, kind = _paper_obstacle(rng, spec, tip0, goal, psi)
             if kind == "wall" and kinds.count("wall") >= spec.max_walls:
                 continue
-            if float(np.min(ob.signed_distance(keep_out))) < r + GOAL_MARGIN:
-                continue
-            if float(ob.signed_distance(tip0)) < SENSOR_RANGE + GOAL_MARGIN:
-                continue
-            if not all(gap_at_least(ob, other, spec.min_gap) for other in obstacles):
+            if not _fits(ob, obstacles, keep_out, tip0, r, spec.min_gap):
                 continue
             obstacles.append(ob)
             kinds.append(kind)

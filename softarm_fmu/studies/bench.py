@@ -76,7 +76,7 @@ ENGINES: tuple[str, ...] = ("python", "c")
 #: Failure causes, in order of precedence.
 FAILURE_CAUSES: tuple[str, ...] = ("error", "tip_collision", "body_collision", "stall", "stopped_short", "timeout")
 
-#: A tip path segment this close to an obstacle touches it (the golden-section search's resolution) [m].
+#: A tip path segment this close to an obstacle touches it (far above the rounding of the segment distance) [m].
 TOUCH_M = 1e-9
 #: Goal-switch radius r_gl of the default gains [m] (``stopped_short``: at rest inside it).
 R_GL = Gains().r_gl
@@ -198,10 +198,9 @@ def path_segment_distance(ob: Any, x: np.ndarray, d_x: np.ndarray | None = None)
     ``segment_distance`` (actual distances of points on the segment and its ends) is
     never below that, nor above ``min(d_i, d_i+1)``.  Only the segments whose bound
     reaches the smallest sample distance or :data:`TOUCH_M` (with
-    :data:`SEGMENT_SLACK`) can hold the minimum or touch; their golden-section searches
-    run on those segments (at least two, as a batch of one takes another numpy path),
-    the others are neither.  The values are those of the search over all segments:
-    its arithmetic is per segment.
+    :data:`SEGMENT_SLACK`) can hold the minimum or touch; the segment distances are
+    computed on those segments only (at least two), the others are neither.  The values
+    are those over all segments: the arithmetic is per segment.
 
     Parameters
     ----------
