@@ -8,11 +8,13 @@ Run on demand (not a test)::
 Measured in one run, side by side, for each engine (``python``: the Python controller;
 ``c``: the controller FMU SoftArmNav in its place, ``softarm bench --engine c``):
 
-1. **closed loop alone** -- the first ``--alone`` of the bench's seeds (both controllers and
-   the obstacle-free reference, as ``softarm bench`` runs them), each run in this process by
-   :func:`softarm_fmu.studies.bench.run_one` after its environment was generated: the
-   closed-loop steps/s of the co-simulation itself (``steps / wall_time_s``, instantiation to
-   termination) and the whole run's time (co-simulation, metrics, collision details);
+1. **closed loop alone** -- ``--alone`` of the bench's seeds, spread evenly over them (both
+   controllers and the obstacle-free reference, as ``softarm bench`` runs them), each run in
+   this process by :func:`softarm_fmu.studies.bench.run_one` after its environment was
+   generated: the closed-loop steps/s of the co-simulation itself (``steps / wall_time_s``,
+   instantiation to termination) and the whole run's time (co-simulation, metrics, collision
+   details).  Measured again right before each executor (the ``alone`` column), so that the
+   ratio compares the two in the same state of a shared machine;
 2. **bench** -- :func:`softarm_fmu.studies.bench.run_bench` over ``--seeds`` seeds (3 runs each,
    environment cache emptied first, so generation is counted) serially, in a pool of
    ``--workers`` spawned processes, and on a Dask LocalCluster of ``--workers`` processes
@@ -96,13 +98,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  !! {label}: {n_diff} rows differ from the first measurement's")
         return same
 
-    for engine in engines:
-        # 1. the same scenes alone, in this process (environments generated before the timing)
-        alone_seeds = list(seeds)[: args.alone]
-        bench._init_worker(str(fmu), [], *([] if nav is None else [str(nav)]))
-        for s in alone_seeds:
-            bench._environment(s, args.env)
-        bench.run_one((alone_seeds[0], ctrls[0], 2.0, args.env, args.avoidance, engine))  # warm-up: first loads
+    def measure_alone(engine: str, alone_seeds: list[int]) -> dict:
+        """The same scenes' runs one after the other in this process: closed-loop steps/s."""
         l0 = _load()
         t0 = time.perf_counter()
         alone = []
@@ -117,18 +114,31 @@ def main(argv: list[str] | None = None) -> int:
         steps = sum(a[0] for a in alone)
         loop = sum(a[1] for a in alone)
         per_run = sum(a[2] for a in alone)
-        a = {"runs": len(alone), "steps": steps, "closed_loop_steps_per_s": steps / loop,
-             "run_steps_per_s": steps / per_run, "median_run_s": statistics.median(x[2] for x in alone),
-             "wall_s": wall_alone, "load_before": l0, "load_after": _load()}
+        return {"runs": len(alone), "steps": steps, "closed_loop_steps_per_s": steps / loop,
+                "run_steps_per_s": steps / per_run, "median_run_s": statistics.median(x[2] for x in alone),
+                "wall_s": wall_alone, "load_before": l0, "load_after": _load()}
+
+    for engine in engines:
+        # 1. the same scenes alone, in this process (environments generated before the timing):
+        # spread over the bench's seeds, and measured again right before each executor
+        alone_seeds = list(seeds)[:: max(1, len(seeds) // max(1, args.alone))][: args.alone]
+        bench._init_worker(str(fmu), [], *([] if nav is None else [str(nav)]))
+        for s in alone_seeds:
+            bench._environment(s, args.env)
+        bench.run_one((alone_seeds[0], ctrls[0], 2.0, args.env, args.avoidance, engine))  # warm-up: first loads
+        a = measure_alone(engine, alone_seeds)
         out["alone"][engine] = a
-        print(f"\n[{engine} engine] alone ({a['runs']} runs of seeds {alone_seeds[0]}-{alone_seeds[-1]}, this process; "
+        print(f"\n[{engine} engine] alone ({a['runs']} runs of {len(alone_seeds)} seeds spread over "
+              f"{alone_seeds[0]}-{alone_seeds[-1]}, this process; "
               f"load {a['load_before']:.2f} -> {a['load_after']:.2f}):\n"
               f"  closed loop {a['closed_loop_steps_per_s']:,.0f} steps/s; whole run (loop, metrics, "
-              f"collisions) {a['run_steps_per_s']:,.0f} steps/s; median run {a['median_run_s']:.3f} s")
+              f"collisions) {a['run_steps_per_s']:,.0f} steps/s; median run {a['median_run_s']:.3f} s\n"
+              f"  (measured again right before each executor: its 'alone' column)")
 
         # 2. the bench through each executor
         print(f"{'executor':<22} {'wall [s]':>9} {'start-up [s]':>12} {'runs/s':>8} {'steps/s/worker':>15} "
-              f"{'vs alone loop':>13} {'outside loop':>12} {'load before/after':>18}")
+              f"{'alone':>8} {'vs alone loop':>13} {'outside loop':>12} {'load before/after':>18}")
+        first = True
         for ex in [e.strip() for e in args.executors.split(",") if e.strip()]:
             kw: dict = {"modes": (args.avoidance,), "distribution": args.env}
             if engine != "python":
@@ -149,6 +159,12 @@ def main(argv: list[str] | None = None) -> int:
                 workers = args.workers
             elif ex != "serial":
                 raise SystemExit(f"unknown executor {ex!r}")
+            if not first:
+                bench._init_worker(str(fmu), [], *([] if nav is None else [str(nav)]))
+                for s in alone_seeds:
+                    bench._environment(s, args.env)
+                a = measure_alone(engine, alone_seeds)
+            first = False
             bench._environment_cached.cache_clear()  # the bench generates its environments
             lb = _load()
             t0 = time.perf_counter()
@@ -169,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
             errors = sum(bool(r.get("error")) for r in rows)
             d = {"engine": engine, "executor": ex, "wall_s": wall, "startup_s": startup, "runs": len(rows),
                  "steps": st, "runs_per_s": len(rows) / wall, "steps_per_s_per_worker": st / wall / workers,
+                 "alone_steps_per_s": a["closed_loop_steps_per_s"],
                  "vs_alone_loop": st / wall / workers / a["closed_loop_steps_per_s"],
                  "loop_s": loop_s, "outside_loop_fraction": 1.0 - loop_s / (wall * workers),
                  "workers": workers, "errors": errors, "load_before": lb, "load_after": la}
@@ -178,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
             label = {"serial": "serial", "pool": f"pool, {workers} processes",
                      "dask": f"dask LocalCluster({workers})"}[ex]
             print(f"{label:<22} {wall:9.2f} {startup:12.1f} {d['runs_per_s']:8.2f} "
-                  f"{d['steps_per_s_per_worker']:15,.0f} {d['vs_alone_loop']:12.0%} "
+                  f"{d['steps_per_s_per_worker']:15,.0f} {a['closed_loop_steps_per_s']:8,.0f} "
+                  f"{d['vs_alone_loop']:12.0%} "
                   f"{d['outside_loop_fraction']:12.1%} {lb:8.2f} / {la:<8.2f}"
                   + (f"  ({errors} errors)" if errors else ""))
             d["rows_equal_first"] = _compare(f"{engine}/{label}", rows)

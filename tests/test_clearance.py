@@ -294,7 +294,7 @@ def test_gradient_kernel_is_the_derivative_of_the_distance(ob_name: str) -> None
     assert_allclose(np.linalg.norm(g, axis=1), 1.0, rtol=0, atol=1e-12)
     # on the surface / inside: no gradient, so no proof
     inside = np.asarray(ob.center, dtype=float)[None, :]
-    assert np.isnan(_grad_kernel(ob)(inside[:, 0], inside[:, 1], inside[:, 2])[0]).all() or ob_name.startswith("plate")
+    assert np.isnan(_grad_kernel(ob)(inside[:, 0], inside[:, 1], inside[:, 2])[0]).all()
 
 
 @pytest.mark.parametrize("ob_name", ["plate_fig5", "plate_tilted", "box", "box_high"])
