@@ -13,8 +13,9 @@ Measured in one run, side by side, for each engine (``python``: the Python contr
    this process by :func:`softarm_fmu.studies.bench.run_one` after its environment was
    generated: the closed-loop steps/s of the co-simulation itself (``steps / wall_time_s``,
    instantiation to termination) and the whole run's time (co-simulation, metrics, collision
-   details).  Measured again right before each executor (the ``alone`` column), so that the
-   ratio compares the two in the same state of a shared machine;
+   details); the median of 3 passes over them.  Measured again right before each executor
+   (the ``alone`` column), so that the ratio compares the two in the same state of a
+   shared machine;
 2. **bench** -- :func:`softarm_fmu.studies.bench.run_bench` over ``--seeds`` seeds (3 runs each,
    environment cache emptied first, so generation is counted) serially, in a pool of
    ``--workers`` spawned processes, and on a Dask LocalCluster of ``--workers`` processes
@@ -98,25 +99,32 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  !! {label}: {n_diff} rows differ from the first measurement's")
         return same
 
-    def measure_alone(engine: str, alone_seeds: list[int]) -> dict:
-        """The same scenes' runs one after the other in this process: closed-loop steps/s."""
+    def measure_alone(engine: str, alone_seeds: list[int], passes: int = 3) -> dict:
+        """The same scenes' runs one after the other in this process, ``passes`` times: the
+        median pass's closed-loop steps/s (a first, cold pass runs up to 15 % slower)."""
         l0 = _load()
         t0 = time.perf_counter()
-        alone = []
-        for s in alone_seeds:
-            for c in ctrls:
-                t1 = time.perf_counter()
-                mode = "tip" if c == bench.REFERENCE else args.avoidance
-                r = bench.run_one((s, c, None, args.env, mode, engine))
-                alone.append((int(r.get("steps") or 0), float(r.get("wall_time_s") or 0.0),
-                              time.perf_counter() - t1))
-        wall_alone = time.perf_counter() - t0
-        steps = sum(a[0] for a in alone)
-        loop = sum(a[1] for a in alone)
-        per_run = sum(a[2] for a in alone)
-        return {"runs": len(alone), "steps": steps, "closed_loop_steps_per_s": steps / loop,
-                "run_steps_per_s": steps / per_run, "median_run_s": statistics.median(x[2] for x in alone),
-                "wall_s": wall_alone, "load_before": l0, "load_after": _load()}
+        results = []
+        for _ in range(passes):
+            alone = []
+            for s in alone_seeds:
+                for c in ctrls:
+                    t1 = time.perf_counter()
+                    mode = "tip" if c == bench.REFERENCE else args.avoidance
+                    r = bench.run_one((s, c, None, args.env, mode, engine))
+                    alone.append((int(r.get("steps") or 0), float(r.get("wall_time_s") or 0.0),
+                                  time.perf_counter() - t1))
+            steps = sum(a[0] for a in alone)
+            loop = sum(a[1] for a in alone)
+            per_run = sum(a[2] for a in alone)
+            results.append({"runs": len(alone), "steps": steps, "closed_loop_steps_per_s": steps / loop,
+                            "run_steps_per_s": steps / per_run,
+                            "median_run_s": statistics.median(x[2] for x in alone)})
+        results.sort(key=lambda d: d["closed_loop_steps_per_s"])
+        a = dict(results[len(results) // 2])
+        a.update(passes=[d["closed_loop_steps_per_s"] for d in results], wall_s=time.perf_counter() - t0,
+                 load_before=l0, load_after=_load())
+        return a
 
     for engine in engines:
         # 1. the same scenes alone, in this process (environments generated before the timing):
@@ -129,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         a = measure_alone(engine, alone_seeds)
         out["alone"][engine] = a
         print(f"\n[{engine} engine] alone ({a['runs']} runs of {len(alone_seeds)} seeds spread over "
-              f"{alone_seeds[0]}-{alone_seeds[-1]}, this process; "
+              f"{alone_seeds[0]}-{alone_seeds[-1]}, median of 3 passes, this process; "
               f"load {a['load_before']:.2f} -> {a['load_after']:.2f}):\n"
               f"  closed loop {a['closed_loop_steps_per_s']:,.0f} steps/s; whole run (loop, metrics, "
               f"collisions) {a['run_steps_per_s']:,.0f} steps/s; median run {a['median_run_s']:.3f} s\n"
