@@ -15,7 +15,7 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.optimize import minimize_scalar
 
-from softarm_fmu.world.clearance import (arc_clearance, arc_clearances, arc_points, body_points,
+from softarm_fmu.world.clearance import (_arc_xyz, arc_clearance, arc_clearances, arc_points, body_points,
                                          local_clearances, local_contacts, min_tube_clearance,
                                          tube_clearances, tube_closest)
 from softarm_fmu.errors import ParameterError
@@ -340,3 +340,33 @@ def test_obstacle_clearances_are_clearances_per_obstacle() -> None:
     assert d_tip.shape == (len(obs), 300) and d_body.shape == (len(obs), 300, 11)
     np.testing.assert_array_equal(np.min(d_tip, axis=0), ref_tip)
     np.testing.assert_array_equal(np.min(d_body, axis=0), ref_body)
+
+
+def test_pruned_search_keeps_the_smallest_result_bit_for_bit() -> None:
+    """_refine_triples(prune=True): the smallest result and its arc length are those of the full search;
+    the triples it stopped are inf, and only ones whose full result is larger."""
+    from softarm_fmu.world.clearance import _refine_triples, _sd_kernel
+
+    rng = np.random.default_rng(12)
+    n_stopped = 0
+    for ob_name in ("plate_fig5", "plate_tilted", "box", "box_high"):
+        f = _sd_kernel(OBSTACLES[ob_name])
+        n = 300
+        bx, by, k, phi, l = _random_configs(rng, n)
+        cphi, sphi = np.cos(phi), np.sin(phi)
+        h = l / 32
+        j = rng.integers(1, 31, n).astype(float)
+        a, x, b = (j - 1) * h, j * h, (j + 1) * h
+        pts = [f(*_arc_xyz(bx, by, k, cphi, sphi, s)) for s in (a, x, b)]
+        # keep the bracketing triples only (f(x) <= f(a), f(b))
+        ok = (pts[1] <= pts[0]) & (pts[1] <= pts[2])
+        args = [v[ok] for v in (bx, by, k, cphi, sphi, a, x, b, pts[0], pts[1], pts[2])]
+        xs, fs = _refine_triples(f, *args, 1e-10)
+        xp, fp = _refine_triples(f, *args, 1e-10, prune=True)
+        i = int(np.argmin(fs))
+        assert int(np.argmin(fp)) == i and fp[i] == fs[i] and xp[i] == xs[i], ob_name
+        stopped = ~np.isfinite(fp)
+        np.testing.assert_array_equal(fp[~stopped], fs[~stopped])
+        assert np.all(fs[stopped] > fs[i])
+        n_stopped += int(np.count_nonzero(stopped))
+    assert n_stopped > 20  # 73 of about 4 x 150 triples here

@@ -305,7 +305,7 @@ def _sphere_min(c: Floats, rad: float, bx: Floats, by: Floats, kappa: Floats, ph
 
 def _refine_triples(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats, sphi: Floats,
                     a: Floats, x: Floats, b: Floats, fa: Floats, fx: Floats, fb: Floats,
-                    tol: float, max_iter: int = 200) -> tuple[Floats, Floats]:
+                    tol: float, max_iter: int = 200, prune: bool = False) -> tuple[Floats, Floats]:
     """Vectorised Brent-type bounded minimiser on bracketing triples (1-D arrays).
 
     Keeps ``a <= x <= b`` with ``f(x) <= f(a), f(b)`` (so ``[a, b]`` always
@@ -318,6 +318,11 @@ def _refine_triples(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats
     triples leave the working set once they are a quarter of it (until then they go on
     stepping, unread: every operation is per element, so the others' values are the same
     as with the set compacted at every step).
+
+    ``prune``: only the smallest result is wanted.  Every third step, a triple whose
+    1-Lipschitz lower bound over its bracket, ``min((f(a) + f(x) - (x - a)) / 2, (f(x) + f(b)
+    - (b - x)) / 2)``, exceeds the smallest ``f(x)`` of all (plus :data:`_CLOSEST_MARGIN`)
+    cannot end below it and stops, with ``f = inf``; the others' values are unchanged.
 
     Returns
     -------
@@ -349,6 +354,16 @@ def _refine_triples(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats
         # safeguard: a bracket that did not halve in 3 steps takes a golden step
         force = None
         if it % 3 == 2:
+            if prune:  # f_out: taken results, the start values of the others, inf for those out
+                best = min(float(np.min(fx[~taken])), float(np.min(f_out)))
+                lb = np.minimum(fa + fx - (x - a), fx + fb - (b - x)) * 0.5
+                out = ~taken & (lb > best + _CLOSEST_MARGIN)
+                if out.any():
+                    x_out[idx[out]], f_out[idx[out]] = x[out], np.inf
+                    taken |= out
+                    n_taken += int(np.count_nonzero(out))
+                    if n_taken == idx.size:
+                        break
             force = (b - a) > 0.5 * w_mark
             w_mark = b - a
         # each difference once (the same values as written out at every use)
@@ -435,11 +450,13 @@ def _end_is_minimum(grad: GradFn, bx: Floats, by: Floats, kappa: Floats, cphi: F
 
 def _refine_sampled(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats, sphi: Floats,
                     fj: Floats, h: Floats, lb: Floats, n_brackets: int, tol: float,
-                    grad: GradFn | None = None) -> tuple[Floats, Floats, Floats]:
+                    grad: GradFn | None = None, only_min: bool = False) -> tuple[Floats, Floats, Floats]:
     """The refinement stage of :func:`_sampled_min` on sampled rows: ``s*, distance, bound``.
 
     With ``grad`` (:func:`_grad_kernel`), a bracket at an arc end that :func:`_end_is_minimum`
     proves to have its minimum there is not searched: its result is its end sample.
+    ``only_min``: only the smallest distance over the rows is wanted (and its ``s``); a row
+    that cannot hold it may end with ``inf`` (``prune`` of :func:`_refine_triples`).
     """
     n_samples = fj.shape[1]
     # sampled local minima (ends have one neighbour), the n_brackets lowest
@@ -469,7 +486,8 @@ def _refine_sampled(f: SdFn, bx: Floats, by: Floats, kappa: Floats, cphi: Floats
     if w.size:
         xr[w], fr[w] = _refine_triples(
             f, bx[rw], by[rw], kappa[rw], cphi[rw, 0], sphi[rw, 0],
-            jmr[w] * hr[w], xr[w], jpr[w] * hr[w], fj[rw, jmr[w]], fr[w], fj[rw, jpr[w]], tol)
+            jmr[w] * hr[w], xr[w], jpr[w] * hr[w], fj[rw, jmr[w]], fr[w], fj[rw, jpr[w]], tol,
+            prune=only_min)
     x = np.zeros_like(fx)
     fx = np.full_like(fx, np.inf)
     x[rows, cols], fx[rows, cols] = xr, fr
@@ -677,7 +695,7 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
         rows, fj, h, lb, cphi, sphi = rows0[keep], fj[keep], h[keep], lb[keep], cphi[keep], sphi[keep]
         if rows.size:
             sm, dm, _ = _refine_sampled(f, bx_[rows], by_[rows], k_[rows], cphi, sphi, fj, h, lb, n_brackets, tol,
-                                        grad)
+                                        grad, only_min=True)
             d[rows, m], s[rows, m] = dm, sm
     dr = d - r
     k, m = np.unravel_index(int(np.argmin(dr)), dr.shape)
