@@ -211,6 +211,14 @@ def test_closest_is_the_minimum_of_the_full_computation(seed: int, kinds: str) -
     full = tube_clearances(*cfg, obs, r)
     k, m = np.unravel_index(int(np.argmin(full.distance)), full.distance.shape)
     assert tube_closest(*cfg, obs, r) == (float(full.distance[k, m]), int(k), int(m), float(full.s[k, m]))
+    # and far from every obstacle (no sampled lower bound below 0)
+    far = [Rectangle([0.5, 0.0, 0.2], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.1, 0.1])]
+    for n in (33, 20):
+        part = tube_clearances(*cfg, far, r, n_samples=n)
+        k, m = np.unravel_index(int(np.argmin(part.distance)), part.distance.shape)
+        assert part.distance[k, m] > 0.1
+        assert tube_closest(*cfg, far, r, n_samples=n) == (float(part.distance[k, m]), int(k), int(m),
+                                                           float(part.s[k, m]))
     for n in (9, 20, 65):  # with a coarse pass of 3, none, 17 samples
         part = tube_clearances(*cfg, obs, r, n_samples=n)
         k, m = np.unravel_index(int(np.argmin(part.distance)), part.distance.shape)

@@ -676,11 +676,10 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
             upper = min(upper, float(np.min(dm)))
         else:
             f = _sd_kernel(ob)
+            lb = np.full(P, -np.inf)  # no coarse pass: every configuration gets the fine samples
             if n_coarse:
                 fj, _, lb, _, _ = _sample(f, bx_, by_, k_, p_, l_, n_coarse)
-            else:
-                fj, lb = np.zeros((P, 1)), np.full(P, -np.inf)
-            upper = min(upper, float(np.min(fj)))
+                upper = min(upper, float(np.min(fj)))
             coarse.append((m, f, _grad_kernel(ob), lb))
     sampled = []
     for m, f, grad, lb in coarse:  # the fine samples where the coarse bound does not exclude the minimum
