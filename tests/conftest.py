@@ -2,7 +2,8 @@
 
 ``fmu_paths`` builds both SoftArm FMUs once per test session with
 :func:`softarm_fmu.fmu.build.build_fmu` (incremental: an up-to-date FMU in the
-output folder is reused) and returns ``{2: Path, 3: Path}``.  The output
+output folder is reused) and returns ``{2: Path, 3: Path}``; ``nav_paths`` the same
+for the controller FMU SoftArmNav (:func:`softarm_fmu.fmu.nav_build.build_nav_fmu`).  The output
 folder is ``build/fmu`` of the checkout, or ``$SOFTARM_TEST_FMU_DIR`` if set.
 """
 from __future__ import annotations
@@ -20,3 +21,12 @@ def fmu_paths() -> dict[int, Path]:
 
     out = os.environ.get("SOFTARM_TEST_FMU_DIR") or None
     return {v: build_fmu(v, out) for v in (2, 3)}
+
+
+@pytest.fixture(scope="session")
+def nav_paths() -> dict[int, Path]:
+    """Paths of the FMI 2.0 and FMI 3.0 SoftArmNav FMUs, built once per session."""
+    from softarm_fmu.fmu.nav_build import build_nav_fmu
+
+    out = os.environ.get("SOFTARM_TEST_FMU_DIR") or None
+    return {v: build_nav_fmu(v, out) for v in (2, 3)}

@@ -34,12 +34,6 @@ TOL = 1e-9
 N_SEEDS = int(os.environ.get("SOFTARM_NAV_SEEDS", "100"))
 
 
-@pytest.fixture(scope="session")
-def nav_paths() -> dict[int, Path]:
-    out = os.environ.get("SOFTARM_TEST_FMU_DIR") or None
-    return {v: nav_build.build_nav_fmu(v, out) for v in (2, 3)}
-
-
 def _compare(sc, kind: str, plant, nav) -> dict:
     """Python controller vs SoftArmNav on one scenario: deviations and identity."""
     o = execute(sc, kind, fmu=plant)

@@ -43,7 +43,7 @@ from softarm_fmu.controller.gains import Gains
 from softarm_fmu.controller.sensor import Sensor
 from softarm_fmu.errors import FMUError, ParameterError, RunIncomplete, ScenarioError
 from softarm_fmu.fmi import load_fmu
-from softarm_fmu.fmu import nav_build, nav_variables as nv
+from softarm_fmu.fmu import nav_variables as nv
 from softarm_fmu.sim.pair import NavFMUController, _open_nav, _Typed, nav_parameters, run_pair
 from softarm_fmu.sim.run import execute
 from softarm_fmu.world.obstacles import Box, Sphere
@@ -67,12 +67,6 @@ N_SEEDS = int(os.environ.get("SOFTARM_NAV_BODY_SEEDS", "100"))
 EFP_DURATION_S = 4.0
 #: A body seed where the safety layer acts (420 steps) and the closed loop stays within TOL.
 SAFETY_SEED = 83
-
-
-@pytest.fixture(scope="session")
-def nav_paths() -> dict[int, Any]:
-    out = os.environ.get("SOFTARM_TEST_FMU_DIR") or None
-    return {v: nav_build.build_nav_fmu(v, out) for v in (2, 3)}
 
 
 def _params(sc, kind: str, plant, **kw) -> dict:

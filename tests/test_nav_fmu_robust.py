@@ -31,12 +31,6 @@ TRIALS = 400
 SANITIZER_TRIALS = 150
 
 
-@pytest.fixture(scope="module")
-def nav_fmus() -> dict[int, Path]:
-    out = os.environ.get("SOFTARM_TEST_FMU_DIR") or None
-    return {v: nav_build.build_nav_fmu(v, out) for v in (2, 3)}
-
-
 def _assert_clean(res: dict, trials: int) -> None:
     assert "error" not in res, f"{res['error']}\n{res.get('stderr', '')}"
     assert not res["violations"], "\n".join(res["violations"][:20])
@@ -47,8 +41,8 @@ def _assert_clean(res: dict, trials: int) -> None:
 
 @pytest.mark.parametrize("mode", ["tip", "body"])
 @pytest.mark.parametrize("fmi", [2, 3])
-def test_no_non_finite_output_is_passed_on(nav_fmus, fmi, mode) -> None:
-    _assert_clean(fuzz_nav.run_batch(str(nav_fmus[fmi]), 100 * fmi + (mode == "body"), TRIALS, mode), TRIALS)
+def test_no_non_finite_output_is_passed_on(nav_paths, fmi, mode) -> None:
+    _assert_clean(fuzz_nav.run_batch(str(nav_paths[fmi]), 100 * fmi + (mode == "body"), TRIALS, mode), TRIALS)
 
 
 def _sanitized(fmu: Path, fmi: int, out: Path) -> Path:
@@ -101,9 +95,9 @@ print(sum(t is not None for t in r.goals_reached_at))
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
-def test_clean_under_asan_ubsan(nav_fmus, fmu_paths, fmi, tmp_path) -> None:
+def test_clean_under_asan_ubsan(nav_paths, fmu_paths, fmi, tmp_path) -> None:
     env = _sanitizer_env()
-    fmu = _sanitized(nav_fmus[fmi], fmi, tmp_path)
+    fmu = _sanitized(nav_paths[fmi], fmi, tmp_path)
     for mode in ("tip", "body"):
         _assert_clean(fuzz_nav.run_subprocess(str(fmu), 900 + fmi, SANITIZER_TRIALS, mode, env=env), SANITIZER_TRIALS)
     p = subprocess.run([sys.executable, "-c", _FIG7_BODY, str(fmu_paths[fmi]), str(fmu)], capture_output=True,
