@@ -19,6 +19,8 @@ the folder of built FMUs (in either layout).
 from __future__ import annotations
 
 import os
+import shlex
+import shutil
 import sys
 from pathlib import Path
 
@@ -164,7 +166,7 @@ def default_build_dir() -> Path:
 
 
 __all__ = [
-    "DATA_DIRNAME", "DEFAULT_MODEL", "PACKAGE_DIR", "checkout_root", "data_root",
+    "DATA_DIRNAME", "DEFAULT_MODEL", "PACKAGE_DIR", "checkout_root", "compiler", "data_root",
     "default_build_dir", "fmu_src_dir", "fmu_src_root", "is_installed", "models_dir",
     "package_data_dir", "project_root", "scenarios_dir", "source_commit", "user_cache_dir",
 ]
@@ -190,3 +192,20 @@ def source_commit() -> str:
     except (OSError, subprocess.SubprocessError):
         return f"softarm-fmu {__version__}"
     return head + ("+" if dirty else "")
+
+
+def compiler() -> list[str]:
+    """The C compiler command: ``$CC`` if set, else ``cc``, else ``gcc``.
+
+    Raises
+    ------
+    BuildError
+        If none of them is on the ``PATH``.
+    """
+    env = os.environ.get("CC", "").strip()
+    candidates = [shlex.split(env)] if env else [["cc"], ["gcc"]]
+    for cmd in candidates:
+        if cmd and shutil.which(cmd[0]):
+            return cmd
+    raise BuildError(f"no C compiler found (tried {[c[0] for c in candidates if c]}); "
+                     "install gcc or clang, or set CC")

@@ -197,11 +197,13 @@ def test_tube_and_minimum() -> None:
     assert np.array_equal(idx, tube.distance.argmin(axis=1))
 
 
+@pytest.mark.parametrize("kernel", ["numpy", "c"])
 @pytest.mark.parametrize("seed", range(12))
 @pytest.mark.parametrize("kinds", ["all", "sampled", "one_box", "duplicate"])
-def test_closest_is_the_minimum_of_the_full_computation(seed: int, kinds: str) -> None:
+def test_closest_is_the_minimum_of_the_full_computation(seed: int, kinds: str, kernel: str) -> None:
     """tube_closest refines only where the minimum can be: the same value, sample, obstacle
-    and s as argmin over every sample of tube_clearances (bit for bit; duplicates: the first)."""
+    and s as argmin over every sample of tube_clearances (bit for bit; duplicates: the first),
+    with numpy and with the compiled kernel."""
     cfg = _recording(80, 100 + seed)
     obs = {"all": list(OBSTACLES.values()),
            "sampled": [OBSTACLES[k] for k in ("plate_fig5", "plate_tilted", "box", "box_high")],
@@ -210,19 +212,19 @@ def test_closest_is_the_minimum_of_the_full_computation(seed: int, kinds: str) -
     r = 0.015
     full = tube_clearances(*cfg, obs, r)
     k, m = np.unravel_index(int(np.argmin(full.distance)), full.distance.shape)
-    assert tube_closest(*cfg, obs, r) == (float(full.distance[k, m]), int(k), int(m), float(full.s[k, m]))
+    assert tube_closest(*cfg, obs, r, kernel=kernel) == (float(full.distance[k, m]), int(k), int(m), float(full.s[k, m]))
     # and far from every obstacle (no sampled lower bound below 0)
     far = [Rectangle([0.5, 0.0, 0.2], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.1, 0.1])]
     for n in (33, 20):
         part = tube_clearances(*cfg, far, r, n_samples=n)
         k, m = np.unravel_index(int(np.argmin(part.distance)), part.distance.shape)
         assert part.distance[k, m] > 0.1
-        assert tube_closest(*cfg, far, r, n_samples=n) == (float(part.distance[k, m]), int(k), int(m),
+        assert tube_closest(*cfg, far, r, n_samples=n, kernel=kernel) == (float(part.distance[k, m]), int(k), int(m),
                                                            float(part.s[k, m]))
     for n in (9, 20, 65):  # with a coarse pass of 3, none, 17 samples
         part = tube_clearances(*cfg, obs, r, n_samples=n)
         k, m = np.unravel_index(int(np.argmin(part.distance)), part.distance.shape)
-        assert tube_closest(*cfg, obs, r, n_samples=n) == (float(part.distance[k, m]), int(k), int(m),
+        assert tube_closest(*cfg, obs, r, n_samples=n, kernel=kernel) == (float(part.distance[k, m]), int(k), int(m),
                                                            float(part.s[k, m]))
 
 

@@ -58,7 +58,7 @@ from . import binformat, codegen, model_description as md
 from .. import variables
 from ..errors import BuildError
 from ..outdir import check_out_dir
-from ..resources import default_build_dir, fmu_src_dir, package_data_dir
+from ..resources import compiler, default_build_dir, fmu_src_dir, package_data_dir
 
 #: Compiler flags (besides include directories, definitions, sources, output and ``-lm``).
 CFLAGS: tuple[str, ...] = (
@@ -161,23 +161,6 @@ def fmi_headers_dir() -> Path:
         raise BuildError(f"FMI headers not found in {d}; expected fmi2Functions.h and fmi3Functions.h "
                          "(reinstall fmpy==0.3.32)")
     return d
-
-
-def compiler() -> list[str]:
-    """The C compiler command: ``$CC`` if set, else ``cc``, else ``gcc``.
-
-    Raises
-    ------
-    BuildError
-        If none of them is on the ``PATH``.
-    """
-    env = os.environ.get("CC", "").strip()
-    candidates = [shlex.split(env)] if env else [["cc"], ["gcc"]]
-    for cmd in candidates:
-        if cmd and shutil.which(cmd[0]):
-            return cmd
-    raise BuildError(f"no C compiler found (tried {[c[0] for c in candidates if c]}); "
-                     "install gcc or clang, or set CC")
 
 
 def parse_platforms(platforms: str | Sequence[str] | None) -> tuple[str, ...]:

@@ -89,7 +89,9 @@ _WORKER: dict[str, Any] = {}
 
 def _init_worker(fmu_path: str, params: list[str], nav_path: str | None = None) -> None:
     from ..fmi import load_fmu
+    from ..world import tube_kernel
 
+    tube_kernel.library()  # the metrics' compiled kernel, built (once per build folder) before the first run
     _WORKER["fmu"] = load_fmu(fmu_path)
     _WORKER["params"] = params
     if nav_path is not None:
@@ -698,6 +700,9 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
         else:
             import multiprocessing as mp
 
+            from ..world import tube_kernel
+
+            tube_kernel.library()  # compiled here once, not by every worker at the same time
             ctx = mp.get_context("spawn")
             pool = ctx.Pool(effective_workers(workers, len(tasks)), initializer=_init_pool_worker,
                             initargs=(str(fmu), list(params), nav_path))

@@ -77,12 +77,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ParameterError
+from ..errors import BuildError, ParameterError
 from .obstacles import Box, Obstacle, Rectangle, Sphere
 
 __all__ = [
@@ -444,7 +444,8 @@ def _end_is_minimum(grad: GradFn, bx: Floats, by: Floats, kappa: Floats, cphi: F
     gn = ge * ct - gz * st                                           # g . p''(s) / kappa
     into = np.where(at_start, gt, -gt)
     half = 0.5 * kappa * h
-    ok = (into >= 0.0) & (into + gn * np.tan(np.minimum(half, 1.5)) >= 0.0) & (half < 1.5)
+    t = np.minimum(half, 1.5)
+    ok = (into >= 0.0) & (into + gn * (np.sin(t) / np.cos(t)) >= 0.0) & (half < 1.5)
     return ok & np.isfinite(gt)
 
 
@@ -631,7 +632,7 @@ _CLOSEST_MARGIN = 1e-12
 
 def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike, l: ArrayLike,
                  obstacles: Sequence[Obstacle], r: float, *, n_samples: int = 33, n_brackets: int = 2,
-                 tol: float = 1e-10) -> tuple[float, int, int, float]:
+                 tol: float = 1e-10, kernel: str = "auto") -> tuple[float, int, int, float]:
     """The tube's closest approach over every configuration and obstacle, refined only where it can be.
 
     The same values as the minimum of :func:`tube_clearances` over all configurations and
@@ -644,6 +645,12 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
     sample, :func:`_coarse_samples`) first excludes the configurations that need no fine
     samples at all.  Spheres are closed form and computed everywhere.
 
+    ``kernel``: ``"auto"`` (default) computes rectangles and boxes with the compiled kernel
+    (:mod:`softarm_fmu.world.tube_kernel`: the same operations, so the same values, in the order
+    of the configurations' lower bounds) where it can be built, else with numpy; ``"numpy"``
+    always with numpy; ``"c"`` with the kernel or a :class:`~softarm_fmu.errors.BuildError`.
+    Other obstacle classes are always computed with numpy.
+
     Returns
     -------
     (distance, k, m, s)
@@ -653,9 +660,13 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
     Raises
     ------
     ParameterError
-        No obstacles, no configurations, or bad options / radius.
+        No obstacles, no configurations, or bad options / radius / kernel.
+    BuildError
+        ``kernel="c"`` where the kernel cannot be built or loaded.
     """
     _check_opts(n_samples, n_brackets, tol)
+    if kernel not in ("auto", "c", "numpy"):
+        raise ParameterError(f"kernel must be 'auto', 'c' or 'numpy', got {kernel!r}")
     if not (math.isfinite(r) and r >= 0):
         raise ParameterError(f"tube radius r must be a number >= 0, got {r!r}")
     if len(obstacles) == 0:
@@ -664,11 +675,15 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
     P, M = bx_.shape[0], len(obstacles)
     if P == 0:
         raise ParameterError("tube_closest needs at least one configuration")
+    n_coarse = _coarse_samples(n_samples)
+    fn = _kernel(obstacles, kernel)
+    if fn is not None:
+        return _tube_closest_kernel(fn, bx_, by_, k_, p_, l_, obstacles, float(r), n_samples, n_coarse,
+                                    n_brackets, tol)
     d = np.full((P, M), np.inf)
     s = np.zeros((P, M))
     upper = np.inf
     coarse = []
-    n_coarse = _coarse_samples(n_samples)
     for m, ob in enumerate(obstacles):
         if isinstance(ob, Sphere):
             sm, dm, _, _, _ = _sphere_min(ob.center, ob.radius, bx_, by_, k_, p_, l_)
@@ -699,6 +714,57 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
     dr = d - r
     k, m = np.unravel_index(int(np.argmin(dr)), dr.shape)
     return float(dr[k, m]), int(k), int(m), float(s[k, m])
+
+
+def _kernel(obstacles: Sequence[Obstacle], kernel: str) -> Any:
+    """The compiled kernel for these obstacles under ``kernel``, or ``None`` for numpy."""
+    if kernel == "numpy":
+        return None
+    other = sorted({type(ob).__name__ for ob in obstacles if not isinstance(ob, (Sphere, Rectangle, Box))})
+    if other:
+        if kernel == "c":
+            raise ParameterError(f"kernel='c' computes spheres, rectangles and boxes, not {', '.join(other)}")
+        return None
+    if all(isinstance(ob, Sphere) for ob in obstacles):  # closed form: nothing to search
+        return None
+    from . import tube_kernel
+
+    fn = tube_kernel.library()
+    if fn is None and kernel == "c":
+        raise BuildError(f"the tube kernel is not available: {tube_kernel.status()}")
+    return fn
+
+
+def _tube_closest_kernel(fn: Any, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floats,
+                         obstacles: Sequence[Obstacle], r: float, n_samples: int, n_coarse: int,
+                         n_brackets: int, tol: float) -> tuple[float, int, int, float]:
+    """:func:`tube_closest` with the spheres in numpy and the rest in the compiled kernel: the
+    smallest ``distance - r``, first in (configuration, obstacle) order among equal ones."""
+    from . import tube_kernel
+
+    M = len(obstacles)
+    v, k, s = np.full(M, np.inf), np.full(M, -1, dtype=np.intp), np.zeros(M)
+    upper = np.inf
+    others = []
+    for m, ob in enumerate(obstacles):
+        if isinstance(ob, Sphere):
+            sm, dm, _, _, _ = _sphere_min(ob.center, ob.radius, bx, by, kappa, phi, l)
+            dr = dm - r
+            k[m] = int(np.argmin(dr))
+            v[m], s[m] = dr[k[m]], sm[k[m]]
+            upper = min(upper, float(np.min(dm)))
+        else:
+            others.append(m)
+    vo, ko, so = tube_kernel.closest(fn, bx, by, kappa, phi, l, [obstacles[m] for m in others], r, upper,
+                                     n_samples, n_coarse, n_brackets, tol, _CLOSEST_MARGIN)
+    v[others], k[others], s[others] = vo, ko, so
+    best = -1
+    for m in range(M):  # the smallest value; among equal ones the first configuration, then obstacle
+        if k[m] >= 0 and (best < 0 or v[m] < v[best] or (v[m] == v[best] and k[m] < k[best])):
+            best = m
+    if best < 0 or not math.isfinite(v[best]):
+        return math.inf, 0, 0, 0.0
+    return float(v[best]), int(k[best]), int(best), float(s[best])
 
 
 def local_clearances(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,

@@ -1,0 +1,308 @@
+/* tube_closest.c -- the tube's closest approach over a recording, compiled.
+ *
+ * The kernel of softarm_fmu.world.clearance.tube_closest for rectangles and boxes
+ * (spheres are closed form and stay in Python), loaded by softarm_fmu/world/tube_kernel.py.
+ * It repeats the numpy code operation for operation -- the arc point (_arc_xyz), the
+ * signed distances (_sd_kernel), the samples and their 1-Lipschitz bounds (_sample), the
+ * brackets of the sampled minima (_refine_sampled), the tangent-plane proof at an arc end
+ * (_end_is_minimum, _grad_kernel) and the bounded Brent search (_refine_triples) -- so every
+ * value it refines is the value numpy computes (glibc's sin, cos and sqrt are those numpy
+ * calls).  Only the order differs: a configuration's coarse samples first, then the
+ * configurations in increasing order of their proven lower bound, each refined only while
+ * that bound can still reach the smallest value found (plus `margin`); the rest cannot hold
+ * the minimum.
+ *
+ * C99, no global state, no allocation that outlives a call.
+ */
+#include <math.h>
+#include <stdlib.h>
+
+#define TC_RECT 1
+#define TC_BOX 2
+/* doubles per obstacle in `par`: rectangle c[3] u[3] v[3] n[3] ha hb; box c[3] h[3] */
+#define TC_PAR 14
+
+static const double GOLD = 0.38196601125010515; /* (3 - sqrt 5) / 2 */
+static const double KAPPA_TINY = 1e-100;
+enum { MAX_ITER = 200 };
+
+typedef struct {
+    int kind;
+    const double *p;
+} obstacle;
+
+typedef struct {
+    double bx, by, kappa, cphi, sphi, l;
+} config;
+
+static double dmax(double a, double b) { return a > b ? a : (b > a ? b : a); }
+static double dmin(double a, double b) { return a < b ? a : (b < a ? b : a); }
+
+static void arc_xyz(const config *c, double s, double *X, double *Y, double *Z) {
+    int tiny = c->kappa < KAPPA_TINY;
+    double k = tiny ? 1.0 : c->kappa;
+    double psi = 0.5 * k * s;
+    double sp = sin(psi), cp = cos(psi);
+    double two_sp_k = 2.0 * sp / k;
+    double r = tiny ? 0.0 : two_sp_k * sp;
+    *Z = tiny ? s : two_sp_k * cp;
+    *X = c->bx + r * c->cphi;
+    *Y = c->by + r * c->sphi;
+}
+
+static double sd(const obstacle *o, double X, double Y, double Z) {
+    const double *p = o->p;
+    double dx = X - p[0], dy = Y - p[1], dz = Z - p[2];
+    if (o->kind == TC_RECT) {
+        double ea = dmax(fabs(dx * p[3] + dy * p[4] + dz * p[5]) - p[12], 0.0);
+        double eb = dmax(fabs(dx * p[6] + dy * p[7] + dz * p[8]) - p[13], 0.0);
+        double w = dx * p[9] + dy * p[10] + dz * p[11];
+        return sqrt(ea * ea + eb * eb + w * w);
+    }
+    dx = fabs(dx) - p[3];
+    dy = fabs(dy) - p[4];
+    dz = fabs(dz) - p[5];
+    double ox = dmax(dx, 0.0), oy = dmax(dy, 0.0), oz = dmax(dz, 0.0);
+    double inside = dmin(dmax(dmax(dx, dy), dz), 0.0);
+    return sqrt(ox * ox + oy * oy + oz * oz) + inside;
+}
+
+static double sd_at(const obstacle *o, const config *c, double s) {
+    double X, Y, Z;
+    arc_xyz(c, s, &X, &Y, &Z);
+    return sd(o, X, Y, Z);
+}
+
+static double sgn(double x) { return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0); }
+
+/* grad sd where sd > 0 (the unit vector from the closest point), NaN elsewhere */
+static void grad(const obstacle *o, double X, double Y, double Z, double *gx, double *gy, double *gz) {
+    const double *p = o->p;
+    double dx = X - p[0], dy = Y - p[1], dz = Z - p[2], ex, ey, ez;
+    if (o->kind == TC_RECT) {
+        double a = dmin(dmax(dx * p[3] + dy * p[4] + dz * p[5], -p[12]), p[12]);
+        double b = dmin(dmax(dx * p[6] + dy * p[7] + dz * p[8], -p[13]), p[13]);
+        ex = dx - a * p[3] - b * p[6];
+        ey = dy - a * p[4] - b * p[7];
+        ez = dz - a * p[5] - b * p[8];
+    } else {
+        ex = sgn(dx) * dmax(fabs(dx) - p[3], 0.0);
+        ey = sgn(dy) * dmax(fabs(dy) - p[4], 0.0);
+        ez = sgn(dz) * dmax(fabs(dz) - p[5], 0.0);
+    }
+    double n = sqrt(ex * ex + ey * ey + ez * ez);
+    double k = n > 0.0 ? 1.0 / n : NAN;
+    *gx = ex * k;
+    *gy = ey * k;
+    *gz = ez * k;
+}
+
+/* 1 if the bracket of width h at the arc end s (0 where at_start, else l) has its minimum there */
+static int end_is_minimum(const obstacle *o, const config *c, double s, double h, int at_start) {
+    double X, Y, Z, gx, gy, gz;
+    arc_xyz(c, s, &X, &Y, &Z);
+    double th = c->kappa * s;
+    double st = sin(th), ct = cos(th);
+    grad(o, X, Y, Z, &gx, &gy, &gz);
+    double ge = gx * c->cphi + gy * c->sphi;
+    double gt = ge * st + gz * ct;
+    double gn = ge * ct - gz * st;
+    double into = at_start ? gt : -gt;
+    double half = 0.5 * c->kappa * h;
+    double t = dmin(half, 1.5);
+    double tn = sin(t) / cos(t);
+    return (into >= 0.0) && (into + gn * tn >= 0.0) && (half < 1.5) && isfinite(gt);
+}
+
+/* n samples f[j] = sd(p(l j / (n - 1))); returns their 1-Lipschitz lower bound over the arc */
+static double sample(const obstacle *o, const config *c, int n, double *f, double *h_out) {
+    double h = c->l / (double)(n - 1);
+    double lb = INFINITY;
+    for (int j = 0; j < n; j++) {
+        f[j] = sd_at(o, c, c->l * ((double)j / (double)(n - 1)));
+        if (j > 0) lb = dmin(lb, f[j - 1] + f[j] - h);
+    }
+    *h_out = h;
+    return n > 1 ? 0.5 * lb : f[0];
+}
+
+/* The bounded Brent search of one bracketing triple (_refine_triples, element by element).
+ * Every third step, a bracket whose 1-Lipschitz lower bound exceeds *upper + margin stops
+ * with +inf (it cannot hold the minimum). */
+static void brent(const obstacle *o, const config *c, double a, double x, double b, double fa, double fx,
+                  double fb, double tol, const double *upper, double margin, double *x_out, double *f_out) {
+    double delta = 0.25 * tol;
+    double e_prev = b - a, d_last = b - a, w_mark = b - a;
+    for (int it = 0; it < MAX_ITER; it++) {
+        if (!(b - a > tol)) break;
+        int force = 0;
+        if (it % 3 == 2) {
+            double lb = dmin(fa + fx - (x - a), fx + fb - (b - x)) * 0.5;
+            if (lb > *upper + margin) {
+                *x_out = x;
+                *f_out = INFINITY;
+                return;
+            }
+            force = (b - a) > 0.5 * w_mark;
+            w_mark = b - a;
+        }
+        double xa = x - a, xb = x - b, bx_ = b - x;
+        double dfb = fx - fb, dfa = fx - fa;
+        double num = xa * xa * dfb - xb * xb * dfa;
+        double den = 2.0 * (xa * dfb - xb * dfa);
+        double step = -num / den;
+        int right = bx_ >= xa;
+        double u_par = x + step;
+        int use_par = isfinite(step) && (fabs(step) < 0.5 * fabs(e_prev)) && (u_par > a + delta)
+                      && (u_par < b - delta) && !force;
+        if (!use_par) step = right ? GOLD * bx_ : -GOLD * xa;
+        if (fabs(step) < delta) step = right ? delta : -delta;
+        e_prev = use_par ? d_last : (right ? bx_ : xa);
+        d_last = step;
+        double u = x + step;
+        double fu = sd_at(o, c, u);
+        int better = fu < fx;
+        int hi = u > x;
+        double moved = better ? x : u, f_moved = better ? fx : fu;
+        if (better == hi) {
+            a = moved;
+            fa = f_moved;
+        } else {
+            b = moved;
+            fb = f_moved;
+        }
+        if (better) {
+            x = u;
+            fx = fu;
+        }
+    }
+    *x_out = x;
+    *f_out = fx;
+}
+
+/* The refinement of one sampled configuration (_refine_sampled): the n_brackets lowest sampled
+ * local minima, each proven at an arc end or searched; the smallest result (first among equal). */
+static void refine(const obstacle *o, const config *c, const double *f, int n, double h, int n_brackets,
+                   double tol, const double *upper, double margin, int *jbuf, double *s_out, double *d_out) {
+    int k = n_brackets < n ? n_brackets : n;
+    /* stable selection of the k lowest keys (key = f at a sampled local minimum, else inf) */
+    for (int c_ = 0; c_ < k; c_++) {
+        int best = -1;
+        double kb = INFINITY;
+        for (int j = 0; j < n; j++) {
+            int taken = 0;
+            for (int q = 0; q < c_; q++) taken |= jbuf[q] == j;
+            if (taken) continue;
+            double left = j > 0 ? f[j - 1] : INFINITY, right = j < n - 1 ? f[j + 1] : INFINITY;
+            double key = (f[j] <= left && f[j] <= right) ? f[j] : INFINITY;
+            if (best < 0 || key < kb) {
+                best = j;
+                kb = key;
+            }
+        }
+        jbuf[c_] = best;
+        jbuf[n + c_] = isfinite(kb) || c_ == 0; /* valid */
+    }
+    double f0 = f[jbuf[0]];
+    double s_best = 0.0, d_best = INFINITY;
+    for (int c_ = 0; c_ < k; c_++) {
+        int j = jbuf[c_];
+        double fx = f[j];
+        if (!jbuf[n + c_] || !(fx - h <= f0)) continue;
+        int jm = j > 0 ? j - 1 : 0, jp = j < n - 1 ? j + 1 : n - 1;
+        double xr = (double)j * h, fr = fx;
+        int searched = 1;
+        if (j == 0 || j == n - 1) searched = !end_is_minimum(o, c, xr, h, j == 0);
+        if (searched)
+            brent(o, c, (double)jm * h, xr, (double)jp * h, f[jm], fx, f[jp], tol, upper, margin, &xr, &fr);
+        if (fr < d_best) {
+            d_best = fr;
+            s_best = xr;
+        }
+    }
+    *s_out = s_best;
+    *d_out = d_best;
+}
+
+typedef struct {
+    double lb;
+    long k;
+    long m;
+} candidate;
+
+static int by_bound(const void *pa, const void *pb) {
+    const candidate *a = pa, *b = pb;
+    return (a->lb > b->lb) - (a->lb < b->lb);
+}
+
+/* The closest approach per obstacle over P configurations.
+ *
+ * Obstacle m (kind[m] TC_RECT or TC_BOX, parameters par[TC_PAR m ...]) gets best_v[m] = the
+ * smallest refined distance minus r over the configurations that can hold the minimum, at
+ * configuration best_k[m] (the first among equal) and arc length best_s[m]; +inf and -1 where
+ * none can.  `upper` is a value the minimum is known not to exceed (the spheres' closest
+ * distance, +inf without spheres).  n_coarse: samples of the coarse pass (every 4th of
+ * n_samples), 0 for none.  Returns 0, or -1 if memory ran out (nothing is then written). */
+int softarm_tube_closest(long P, const double *bx, const double *by, const double *kappa, const double *phi,
+                         const double *l, long M, const int *kind, const double *par, double r,
+                         double upper, int n_samples, int n_coarse, int n_brackets, double tol,
+                         double margin, double *best_v, long *best_k, double *best_s) {
+    long n_cand = P * M;
+    candidate *cand = malloc((size_t)(n_cand > 0 ? n_cand : 1) * sizeof *cand);
+    config *cfg = malloc((size_t)(P > 0 ? P : 1) * sizeof *cfg);
+    int nbuf = n_samples > n_coarse ? n_samples : n_coarse;
+    double *f = malloc((size_t)nbuf * sizeof *f);
+    int *jbuf = malloc((size_t)(2 * n_samples + 2) * sizeof *jbuf);
+    if (!cand || !cfg || !f || !jbuf) {
+        free(cand);
+        free(cfg);
+        free(f);
+        free(jbuf);
+        return -1;
+    }
+    for (long k = 0; k < P; k++) {
+        config c = {bx[k], by[k], kappa[k], cos(phi[k]), sin(phi[k]), l[k]};
+        cfg[k] = c;
+    }
+    double h;
+    for (long m = 0; m < M; m++) {
+        obstacle o = {kind[m], par + TC_PAR * m};
+        best_v[m] = INFINITY;
+        best_k[m] = -1;
+        best_s[m] = 0.0;
+        for (long k = 0; k < P; k++) {
+            candidate *cd = &cand[m * P + k];
+            cd->k = k;
+            cd->m = m;
+            cd->lb = -INFINITY;
+            if (n_coarse) {
+                cd->lb = sample(&o, &cfg[k], n_coarse, f, &h);
+                for (int j = 0; j < n_coarse; j++) upper = dmin(upper, f[j]);
+            }
+        }
+    }
+    qsort(cand, (size_t)n_cand, sizeof *cand, by_bound);
+    for (long i = 0; i < n_cand; i++) {
+        const candidate *cd = &cand[i];
+        if (cd->lb > upper + margin) break; /* sorted: none of the rest can hold the minimum */
+        obstacle o = {kind[cd->m], par + TC_PAR * cd->m};
+        const config *c = &cfg[cd->k];
+        double lb = sample(&o, c, n_samples, f, &h);
+        for (int j = 0; j < n_samples; j++) upper = dmin(upper, f[j]);
+        if (lb > upper + margin) continue;
+        double s, d;
+        refine(&o, c, f, n_samples, h, n_brackets, tol, &upper, margin, jbuf, &s, &d);
+        upper = dmin(upper, d);
+        double v = d - r;
+        if (v < best_v[cd->m] || (v == best_v[cd->m] && cd->k < best_k[cd->m])) {
+            best_v[cd->m] = v;
+            best_k[cd->m] = cd->k;
+            best_s[cd->m] = s;
+        }
+    }
+    free(cand);
+    free(cfg);
+    free(f);
+    free(jbuf);
+    return 0;
+}

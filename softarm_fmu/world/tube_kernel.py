@@ -1,0 +1,139 @@
+"""The compiled kernel of :func:`softarm_fmu.world.clearance.tube_closest` (rectangles and boxes).
+
+``fmu_src/kernels/tube_closest.c`` repeats the numpy code of the tube's closest approach
+operation for operation (the arc point, the signed distances, the samples and their bounds,
+the brackets, the end proof, the Brent search), so it returns the values numpy returns, bit
+for bit where numpy's ``sin``/``cos`` are the C library's (checked by ``tests/test_tube_kernel.py``).
+It differs in order only: it refines the configurations in increasing order of their proven
+lower bound and stops where no bound can reach the smallest value found, which numpy's
+whole-array passes cannot; on the bench's recordings that is 5-10 times faster.
+
+The shared library is compiled on first use with the project's C compiler
+(:func:`softarm_fmu.resources.compiler`, ``-O2 -ffp-contract=off``: no fused multiply-add,
+so the rounding is numpy's) into ``kernels/`` of the build folder
+(:func:`softarm_fmu.resources.default_build_dir`), named by the digest of its source and
+command, and loaded with :mod:`ctypes`.  Where that cannot be done (no compiler, a read-only
+folder), :func:`library` returns ``None`` and :func:`status` says why: ``tube_closest`` then
+computes the same values with numpy.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import shlex
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import BuildError
+from ..resources import compiler, default_build_dir, fmu_src_root
+
+__all__ = ["FLAGS", "KIND_BOX", "KIND_RECT", "PAR", "closest", "library", "source_path", "status"]
+
+#: Compiler flags of the kernel (besides the source, ``-o`` and ``-lm``).
+FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared",
+                          "-ffp-contract=off")
+#: Obstacle kinds and doubles per obstacle of ``softarm_tube_closest`` (``TC_RECT``, ``TC_BOX``, ``TC_PAR``).
+KIND_RECT, KIND_BOX, PAR = 1, 2, 14
+
+_D = ctypes.POINTER(ctypes.c_double)
+_I = ctypes.POINTER(ctypes.c_int)
+_L = ctypes.POINTER(ctypes.c_long)
+
+_status: dict[str, str] = {}
+
+
+def source_path() -> Path:
+    """``fmu_src/kernels/tube_closest.c`` of the checkout or the installed package data."""
+    return fmu_src_root() / "kernels" / "tube_closest.c"
+
+
+def _build(src: Path, out_dir: Path) -> Path:
+    cc = compiler()
+    text = src.read_bytes()
+    digest = hashlib.sha256(text + shlex.join([*cc, *FLAGS]).encode()).hexdigest()[:16]
+    lib = out_dir / f"tube_closest-{digest}.so"
+    if lib.is_file():
+        return lib
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tube_closest-", suffix=".so", dir=out_dir)
+    os.close(fd)
+    cmd = [*cc, *FLAGS, str(src), "-o", tmp, "-lm"]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, errors="replace")
+        if proc.returncode != 0:
+            raise BuildError(f"compiling the tube kernel failed (exit {proc.returncode}):\n"
+                             f"$ {shlex.join(cmd)}\n{proc.stdout}{proc.stderr}".rstrip())
+        os.replace(tmp, lib)  # atomic: processes building at once each rename a whole library
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return lib
+
+
+@functools.lru_cache(maxsize=1)
+def library() -> Any:
+    """The loaded kernel (built if needed), or ``None`` if it cannot be had here (see :func:`status`)."""
+    try:
+        path = _build(source_path(), default_build_dir() / "kernels")
+        lib = ctypes.CDLL(str(path))
+        fn = lib.softarm_tube_closest
+    except (BuildError, OSError, AttributeError) as exc:
+        _status["reason"] = f"{type(exc).__name__}: {exc}"
+        return None
+    fn.restype = ctypes.c_int
+    fn.argtypes = [ctypes.c_long, _D, _D, _D, _D, _D, ctypes.c_long, _I, _D, ctypes.c_double, ctypes.c_double,
+                   ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, _D, _L, _D]
+    _status["reason"] = f"loaded {path}"
+    return fn
+
+
+def status() -> str:
+    """``"loaded <path>"``, or why the kernel is not available (after :func:`library` was called)."""
+    library()
+    return _status.get("reason", "not loaded")
+
+
+def obstacle_parameters(obstacles: list[Any]) -> tuple[np.ndarray, np.ndarray]:
+    """``(kind (M,) int32, par (M, PAR))`` of rectangles and boxes, as the kernel reads them."""
+    from .obstacles import Box, Rectangle
+
+    kind = np.empty(len(obstacles), dtype=np.int32)
+    par = np.zeros((len(obstacles), PAR))
+    for m, ob in enumerate(obstacles):
+        if isinstance(ob, Rectangle):
+            kind[m] = KIND_RECT
+            par[m, :12] = [*ob.center, *ob.u, *ob.v, *ob.normal]
+            par[m, 12:] = 0.5 * float(ob.size[0]), 0.5 * float(ob.size[1])
+        elif isinstance(ob, Box):
+            kind[m] = KIND_BOX
+            par[m, :6] = [*ob.center, *(0.5 * float(v) for v in ob.size)]
+        else:
+            raise TypeError(f"the tube kernel takes rectangles and boxes, not {type(ob).__name__}")
+    return kind, par
+
+
+def closest(fn: Any, bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.ndarray, l: np.ndarray,
+            obstacles: list[Any], r: float, upper: float, n_samples: int, n_coarse: int, n_brackets: int,
+            tol: float, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per obstacle, the smallest ``distance - r`` over the configurations that can hold the
+    minimum (``inf`` where none can), its configuration (first among equal; -1) and arc length.
+
+    ``upper``: a value the minimum distance is known not to exceed (``inf``: none).
+    """
+    kind, par = obstacle_parameters(obstacles)
+    M = len(obstacles)
+    cfg = [np.ascontiguousarray(a, dtype=float) for a in (bx, by, kappa, phi, l)]
+    v, s = np.empty(M), np.empty(M)
+    k = np.empty(M, dtype=np.int_ if ctypes.sizeof(ctypes.c_long) == 8 else np.int32)
+    rc = fn(len(cfg[0]), *(a.ctypes.data_as(_D) for a in cfg), M, kind.ctypes.data_as(_I),
+            par.ctypes.data_as(_D), float(r), float(upper), int(n_samples), int(n_coarse), int(n_brackets),
+            float(tol), float(margin), v.ctypes.data_as(_D), k.ctypes.data_as(_L), s.ctypes.data_as(_D))
+    if rc != 0:
+        raise MemoryError(f"the tube kernel could not allocate its work arrays for {len(cfg[0])} x {M} configurations")
+    return v, k.astype(np.intp), s

@@ -1,0 +1,163 @@
+"""The compiled kernel of the tube's closest approach (softarm_fmu.world.tube_kernel).
+
+Its answer is checked against numpy's ``tube_closest`` (which ``tests/test_clearance.py`` checks
+against the full computation and brute force) on smooth recordings like the bench's and on
+random configurations, with spheres, plates and boxes, collisions, straight arcs and every
+sampling option: bit for bit where numpy's ``sin``/``cos`` are the C library's (they are on
+the project's machines; elsewhere to 1e-12).  Also: a machine without a compiler falls back to
+numpy with the reason stated, and bad options are refused by name.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from softarm_fmu.errors import BuildError, ParameterError
+from softarm_fmu.world import tube_kernel
+from softarm_fmu.world.clearance import tube_closest
+from softarm_fmu.world.obstacles import Box, Obstacle, Rectangle, Sphere
+
+
+def _trig_is_libm() -> bool:
+    x = np.random.default_rng(0).uniform(-4.0, 4.0, 20_000)
+    return bool(np.array_equal(np.sin(x), [math.sin(v) for v in x])
+                and np.array_equal(np.cos(x), [math.cos(v) for v in x]))
+
+
+SAME_TRIG = _trig_is_libm()
+
+
+def _same(a: tuple, b: tuple) -> None:
+    if SAME_TRIG:
+        assert a == b
+    else:  # another numpy build: the values to rounding, the closest point where it is well defined
+        assert a[0] == pytest.approx(b[0], abs=1e-12)
+
+
+def _smooth(T: int, seed: int) -> tuple[np.ndarray, ...]:
+    """A recording-like path of configurations: slow drifts of base, curvature, plane and length."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, T)
+
+    def drift(lo: float, hi: float) -> np.ndarray:
+        a, b, w = rng.uniform(lo, hi), rng.uniform(lo, hi), rng.uniform(1.0, 6.0)
+        return a + (b - a) * t + 0.1 * (hi - lo) * np.sin(w * t + rng.uniform(0, 6.3))
+
+    kappa = np.abs(drift(0.0, 9.0))
+    kappa[: T // 10] = 0.0  # starts straight, as the bench's runs do
+    return drift(-0.1, 0.1), drift(-0.1, 0.1), kappa, drift(-math.pi, math.pi), np.abs(drift(0.15, 0.35))
+
+
+def _scattered(T: int, seed: int) -> tuple[np.ndarray, ...]:
+    rng = np.random.default_rng(seed)
+    k = rng.uniform(0.0, 16.0, T)
+    k[:5] = [0.0, 0.0, 1e-12, 1e-7, 1e-3]
+    return (rng.uniform(-0.1, 0.1, T), rng.uniform(-0.1, 0.1, T), k,
+            rng.uniform(-math.pi, math.pi, T), rng.uniform(0.08, 0.3, T))
+
+
+def _obstacles(seed: int, spheres: bool) -> list[Obstacle]:
+    """Plates and boxes (some crossing the arm's reach, so collisions occur), spheres if asked."""
+    rng = np.random.default_rng(1000 + seed)
+    obs: list[Obstacle] = []
+    for _ in range(int(rng.integers(1, 5))):
+        c = rng.uniform([-0.15, -0.15, 0.02], [0.15, 0.15, 0.3])
+        kind = rng.integers(0, 3 if spheres else 2)
+        if kind == 0:
+            u = rng.normal(size=3)
+            u /= np.linalg.norm(u)
+            v = np.cross(u, rng.normal(size=3))
+            v /= np.linalg.norm(v)
+            obs.append(Rectangle(c, u, v, rng.uniform(0.02, 0.3, 2)))
+        elif kind == 1:
+            obs.append(Box(c, rng.uniform(0.01, 0.12, 3)))
+        else:
+            obs.append(Sphere(c, float(rng.uniform(0.01, 0.06))))
+    return obs
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _kernel_loaded() -> None:
+    if tube_kernel.library() is None:  # the CI machine has a compiler: this is a failure, not a skip
+        pytest.fail(f"the tube kernel did not load: {tube_kernel.status()}")
+
+
+@pytest.mark.parametrize("spheres", [False, True])
+@pytest.mark.parametrize("path", ["smooth", "scattered"])
+@pytest.mark.parametrize("seed", range(15))
+def test_kernel_gives_numpys_closest_approach(seed: int, path: str, spheres: bool) -> None:
+    cfg = (_smooth if path == "smooth" else _scattered)(300, seed)
+    obs = _obstacles(seed, spheres)
+    for r in (0.0, 0.015):
+        got = tube_closest(*cfg, obs, r, kernel="c")
+        _same(got, tube_closest(*cfg, obs, r, kernel="numpy"))
+    assert tube_closest(*cfg, obs, 0.015) == tube_closest(*cfg, obs, 0.015, kernel="c")  # auto: the kernel
+
+
+@pytest.mark.parametrize("n_samples, n_brackets", [(33, 1), (33, 3), (20, 2), (9, 2), (65, 2), (2, 1), (3, 2)])
+def test_kernel_with_every_sampling_option(n_samples: int, n_brackets: int) -> None:
+    """Coarse passes of 9, 3, none and 17 samples; one to three brackets; the smallest grids."""
+    for seed in range(6):
+        cfg = _smooth(120, 50 + seed)
+        obs = _obstacles(50 + seed, True)
+        opts = {"n_samples": n_samples, "n_brackets": n_brackets}
+        _same(tube_closest(*cfg, obs, 0.015, kernel="c", **opts),
+              tube_closest(*cfg, obs, 0.015, kernel="numpy", **opts))
+
+
+def test_kernel_on_a_collision_and_a_tie() -> None:
+    """A plate crossed by the arm (distance 0 at many samples: the first one wins) and the same
+    plate twice (the first obstacle wins)."""
+    cfg = _smooth(200, 7)
+    bx, by = float(np.mean(cfg[0])), float(np.mean(cfg[1]))
+    plate = Rectangle([bx, by, 0.1], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.5, 0.5])  # horizontal, at 10 cm
+    for obs in ([plate], [Box([2.0, 2.0, 0.1], [0.1, 0.1, 0.1]), plate, plate]):
+        got = tube_closest(*cfg, obs, 0.015, kernel="c")
+        _same(got, tube_closest(*cfg, obs, 0.015, kernel="numpy"))
+        assert got[0] < 0.0 and got[2] == len(obs) - (2 if len(obs) > 1 else 1)
+
+
+def test_without_a_compiler_numpy_computes_and_says_why(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    cfg = _smooth(80, 3)
+    obs = _obstacles(3, True)
+    want = tube_closest(*cfg, obs, 0.015, kernel="numpy")
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("SOFTARM_BUILD_DIR", str(tmp_path / "build"))
+    tube_kernel.library.cache_clear()
+    try:
+        assert tube_kernel.library() is None
+        assert "no C compiler found" in tube_kernel.status() and "no-such-cc" in tube_kernel.status()
+        assert tube_closest(*cfg, obs, 0.015) == want  # auto: numpy, same answer
+        with pytest.raises(BuildError, match="tube kernel is not available: BuildError: no C compiler"):
+            tube_closest(*cfg, obs, 0.015, kernel="c")
+        assert not (tmp_path / "build" / "kernels").exists() or not any((tmp_path / "build" / "kernels").iterdir())
+    finally:
+        tube_kernel.library.cache_clear()
+
+
+def test_the_library_is_built_once_per_source(tmp_path) -> None:
+    first = tube_kernel._build(tube_kernel.source_path(), tmp_path)
+    stamp = first.stat().st_mtime_ns
+    assert tube_kernel._build(tube_kernel.source_path(), tmp_path) == first
+    assert first.stat().st_mtime_ns == stamp
+    assert [p.name for p in tmp_path.iterdir()] == [first.name]  # no temporary file left
+
+
+def test_bad_kernel_options_are_refused() -> None:
+    cfg = _smooth(10, 1)
+
+    class Ball(Obstacle):  # an obstacle the kernel does not know
+        def __init__(self) -> None:
+            self.center = np.zeros(3)
+
+        def signed_distance(self, points):
+            return np.linalg.norm(np.asarray(points, dtype=float), axis=-1) - 0.02
+
+    with pytest.raises(ParameterError, match="kernel must be 'auto', 'c' or 'numpy', got 'fortran'"):
+        tube_closest(*cfg, [Box([0, 0, 0.1], [0.1, 0.1, 0.1])], 0.015, kernel="fortran")
+    with pytest.raises(ParameterError, match="kernel='c' computes spheres, rectangles and boxes, not Ball"):
+        tube_closest(*cfg, [Ball()], 0.015, kernel="c")
+    with pytest.raises(TypeError, match="rectangles and boxes, not Sphere"):
+        tube_kernel.obstacle_parameters([Sphere([0, 0, 0], 0.1)])
