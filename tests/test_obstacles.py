@@ -116,6 +116,44 @@ def test_shapes_of_vectorised_queries(ob):
     assert np.ndim(ob.signed_distance(p[0, 0])) == 0
 
 
+def _textbook_signed_distance(ob, p: np.ndarray) -> np.ndarray:
+    """The definitions on (..., 3) arrays: |p - c| - r; |p - closest point|; the box's outside
+    length plus its inside part."""
+    if isinstance(ob, Sphere):
+        return np.linalg.norm(p - ob.center, axis=-1) - ob.radius
+    if isinstance(ob, Rectangle):
+        return np.linalg.norm(p - ob.closest_point(p), axis=-1)
+    d = np.abs(p - ob.center) - 0.5 * ob.size
+    return np.linalg.norm(np.maximum(d, 0.0), axis=-1) + np.minimum(np.max(d, axis=-1), 0.0)
+
+
+@pytest.mark.parametrize("shape", [(3,), (1, 3), (7, 3), (2500, 3), (40, 11, 3), (2, 3, 4, 3)])
+def test_signed_distance_is_the_definition_bit_for_bit(shape):
+    """Written out per coordinate (fast on long arrays of short rows), the same numbers as the
+    definitions in every shape, on random obstacles and on points with ties and exact zeros."""
+    rng = np.random.default_rng(len(shape) * 100 + shape[0])
+    for trial in range(20):
+        c = rng.uniform(-0.2, 0.3, 3)
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        v = np.cross(u, rng.normal(size=3))
+        v /= np.linalg.norm(v)
+        p = rng.uniform(-0.4, 0.5, shape)
+        if trial % 4 == 0:
+            p = np.round(p, 2)
+        for ob in (Sphere(c, 0.05), Rectangle(c, u, v, rng.uniform(0.01, 0.3, 2)), Box(c, rng.uniform(0.01, 0.2, 3))):
+            got = ob.signed_distance(p)
+            assert np.shape(got) == shape[:-1]
+            np.testing.assert_array_equal(got, _textbook_signed_distance(ob, p))
+
+
+@pytest.mark.parametrize("ob", [SPHERE, RECT, BOX], ids=["sphere", "rectangle", "box"])
+@pytest.mark.parametrize("bad", [np.zeros((5, 2)), np.zeros((4,)), np.float64(1.0)], ids=["5x2", "4", "scalar"])
+def test_signed_distance_refuses_points_that_are_not_triples(ob, bad):
+    with pytest.raises(ParameterError, match=r"points must have shape \(\.\.\., 3\), got shape"):
+        ob.signed_distance(bad)
+
+
 @pytest.mark.parametrize("ob", [SPHERE, RECT, BOX], ids=["sphere", "rectangle", "box"])
 def test_segment_distance_vs_dense_sampling_of_the_segment(ob):
     a = _query_points(ob.center, 0.1, n=30)

@@ -56,6 +56,20 @@ def _norm(a: NDArray[np.float64]) -> float:
     return math.sqrt(float(a.dot(a)))
 
 
+def _points(points: ArrayLike) -> NDArray[np.float64]:
+    """``points`` as a float array of shape ``(..., 3)``; a :class:`ParameterError` naming the shape otherwise."""
+    p = np.asarray(points, dtype=float)
+    if p.ndim == 0 or p.shape[-1] != 3:
+        raise ParameterError(f"points must have shape (..., 3), got shape {p.shape}")
+    return p
+
+
+def _length3(x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``np.linalg.norm(stack([x, y, z], -1), axis=-1)``, the same numbers (``sqrt((x^2 + y^2) + z^2)``,
+    the order of its reduction), without the (..., 3) temporaries that make it slow on short rows."""
+    return np.sqrt(x * x + y * y + z * z)
+
+
 def _cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """``np.cross(a, b)`` of two 3-vectors: the same products and differences (each rounded once,
     as numpy computes them), without numpy's general axis handling."""
@@ -280,8 +294,9 @@ class Sphere(Obstacle):
         return self.center, _EYE3, _ZERO3, False  # a point; the radius is in signed_distance
 
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64] | float:
-        p = np.asarray(points, dtype=float)
-        return np.linalg.norm(p - self.center, axis=-1) - self.radius
+        p = _points(points)
+        cx, cy, cz = self._c
+        return _length3(p[..., 0] - cx, p[..., 1] - cy, p[..., 2] - cz) - self.radius
 
     def closest_point_xyz(self, x: float, y: float, z: float) -> tuple[float, float, float, bool]:
         cx, cy, cz = self._c
@@ -359,8 +374,16 @@ class Rectangle(Obstacle):
         return self.center, np.array([self.u, self.v, self.normal]), np.array([*self._h, 0.0]), False
 
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64] | float:
-        p = np.asarray(points, dtype=float)
-        return np.linalg.norm(p - self.closest_point(p), axis=-1)
+        # norm(p - closest_point(p)) written out per coordinate: the same operations on each
+        # number (the in-plane coordinates by the same matrix product), so the same values
+        p = _points(points)
+        d = p - self.center
+        ha, hb = self._h
+        a = np.minimum(np.maximum(d @ self.u, -ha), ha)
+        b = np.minimum(np.maximum(d @ self.v, -hb), hb)
+        cx, cy, cz, ux, uy, uz, vx, vy, vz = self._cuv
+        return _length3(p[..., 0] - (cx + a * ux + b * vx), p[..., 1] - (cy + a * uy + b * vy),
+                        p[..., 2] - (cz + a * uz + b * vz))
 
     def closest_point_xyz(self, x: float, y: float, z: float) -> tuple[float, float, float, bool]:
         cx, cy, cz, ux, uy, uz, vx, vy, vz = self._cuv
@@ -426,10 +449,11 @@ class Box(Obstacle):
         return self.center, _EYE3, self._half, True
 
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64] | float:
-        p = np.asarray(points, dtype=float)
-        d = np.abs(p - self.center) - self._half
-        outside = np.linalg.norm(np.maximum(d, 0.0), axis=-1)
-        inside = np.minimum(np.max(d, axis=-1), 0.0)
+        p = _points(points)
+        cx, cy, cz, hx, hy, hz = self._ch
+        dx, dy, dz = np.abs(p[..., 0] - cx) - hx, np.abs(p[..., 1] - cy) - hy, np.abs(p[..., 2] - cz) - hz
+        outside = _length3(np.maximum(dx, 0.0), np.maximum(dy, 0.0), np.maximum(dz, 0.0))
+        inside = np.minimum(np.maximum(np.maximum(dx, dy), dz), 0.0)
         return outside + inside
 
     def closest_point_xyz(self, x: float, y: float, z: float) -> tuple[float, float, float, bool]:
