@@ -93,6 +93,16 @@ METRIC_KEYS: tuple[str, ...] = (
 )
 
 
+def _row_norms(v: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(v, axis=1)`` of an (N, 3) array, the same numbers (:func:`~softarm_fmu.world.obstacles.norm3`),
+    faster on short rows; other widths by numpy."""
+    from ..world.obstacles import norm3
+
+    if v.ndim == 2 and v.shape[1] == 3:
+        return norm3(v[:, 0], v[:, 1], v[:, 2])
+    return np.linalg.norm(v, axis=1)
+
+
 def jerk_integral(x: np.ndarray, dt: float) -> float:
     """``∫ |d³x/dt³|² dt`` of a uniformly sampled path.
 
@@ -127,13 +137,13 @@ def path_length(x: np.ndarray) -> float:
     x = np.asarray(x, dtype=float)
     if len(x) < 2:
         return 0.0
-    return float(np.sum(np.linalg.norm(np.diff(x, axis=0), axis=1)))
+    return float(np.sum(_row_norms(np.diff(x, axis=0))))
 
 
 def tip_speed(x: np.ndarray, dt: float) -> np.ndarray:
     """Speed on each interval ``[t_k, t_{k+1}]``: ``|x[k+1] - x[k]| / dt`` (N-1 values)."""
     x = np.asarray(x, dtype=float)
-    return np.linalg.norm(np.diff(x, axis=0), axis=1) / dt
+    return _row_norms(np.diff(x, axis=0)) / dt
 
 
 def current_goal_index(n_samples: int, dt: float, reached_at: Sequence[float | None]) -> np.ndarray:
@@ -178,22 +188,12 @@ def stall_intervals(
     gi = np.asarray(goal_index[: len(x) - 1])
     active = (gi >= 0) & (gi < len(goals))
     gpos = goals[np.clip(gi, 0, len(goals) - 1)]
-    far = np.linalg.norm(x[:-1] - gpos, axis=1) > r_gl
+    far = _row_norms(x[:-1] - gpos) > r_gl
     slow = tip_speed(x, dt) < v_min
     flag = slow & far & active
-    out: list[tuple[float, float]] = []
-    k = 0
-    n = len(flag)
-    while k < n:
-        if flag[k]:
-            j = k
-            while j < n and flag[j]:
-                j += 1
-            out.append((k * dt, j * dt))
-            k = j
-        else:
-            k += 1
-    return out
+    # the runs of consecutive flags: where the padded flags step up, and where they step down
+    edge = np.diff(np.concatenate(([0], flag.astype(np.int8), [0])))
+    return [(k * dt, j * dt) for k, j in zip(np.flatnonzero(edge == 1).tolist(), np.flatnonzero(edge == -1).tolist())]
 
 
 def saturation_time(q_cmd: np.ndarray, dt: float, q_min: np.ndarray, q_max: np.ndarray) -> tuple[float, list[float]]:
@@ -203,8 +203,9 @@ def saturation_time(q_cmd: np.ndarray, dt: float, q_min: np.ndarray, q_max: np.n
     A value exactly on a limit is inside.
     """
     u = np.asarray(q_cmd, dtype=float)
-    sent = np.all(np.isfinite(u), axis=1)
-    u = u[sent]
+    sent = np.isfinite(u).all(axis=1)
+    if not sent.all():
+        u = u[sent]
     out = (u < np.asarray(q_min)[None, :]) | (u > np.asarray(q_max)[None, :])
     total = float(np.count_nonzero(np.any(out, axis=1)) * dt)
     per = [float(c * dt) for c in np.count_nonzero(out, axis=0)]
@@ -480,8 +481,9 @@ def compute_metrics(
 
     sat_total, sat_per = saturation_time(rec.q_cmd, dt, q_min, q_max)
     q = np.asarray(rec.q, dtype=float)
-    at_limit = np.any(np.isclose(q, q_min, rtol=0, atol=1e-9 * (np.abs(q_max - q_min)))
-                      | np.isclose(q, q_max, rtol=0, atol=1e-9 * (np.abs(q_max - q_min))), axis=1)
+    atol = 1e-9 * np.abs(np.asarray(q_max, dtype=float) - np.asarray(q_min, dtype=float))
+    # np.isclose(q, limit, rtol=0, atol) without its generality: |q - limit| <= atol, or equal (infinities)
+    at_limit = ((np.abs(q - q_min) <= atol) | (np.abs(q - q_max) <= atol) | (q == q_min) | (q == q_max)).any(axis=1)
     length = np.asarray(rec.length, dtype=float)
     lmin = float(np.min(length)) if n else None
     lmax = float(np.max(length)) if n else None
@@ -516,7 +518,7 @@ def compute_metrics(
         "dt": float(dt),
         "stall_start_s": _num(long_stalls[0][0]) if long_stalls else None,
         "longest_stall_s": float(max((b - a for a, b in stalls), default=0.0)),
-        "min_goal_distance_m": [float(np.min(np.linalg.norm(x - g, axis=1))) for g in goals] if n else [],
+        "min_goal_distance_m": [float(np.min(_row_norms(x - g))) for g in goals] if n else [],
         "max_tip_speed_m_s": float(np.max(speed)) if speed.size else 0.0,
         "max_kappa_1_m": _num(float(np.max(rec.kappa))) if n else None,
         "mean_kappa_near_obstacles_1_m": mean_kappa_near,

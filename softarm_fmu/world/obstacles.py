@@ -64,9 +64,10 @@ def _points(points: ArrayLike) -> NDArray[np.float64]:
     return p
 
 
-def _length3(x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64]) -> NDArray[np.float64]:
+def norm3(x: ArrayLike, y: ArrayLike, z: ArrayLike) -> NDArray[np.float64]:
     """``np.linalg.norm(stack([x, y, z], -1), axis=-1)``, the same numbers (``sqrt((x^2 + y^2) + z^2)``,
     the order of its reduction), without the (..., 3) temporaries that make it slow on short rows."""
+    x, y, z = np.asarray(x, dtype=float), np.asarray(y, dtype=float), np.asarray(z, dtype=float)
     return np.sqrt(x * x + y * y + z * z)
 
 
@@ -296,7 +297,7 @@ class Sphere(Obstacle):
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64] | float:
         p = _points(points)
         cx, cy, cz = self._c
-        return _length3(p[..., 0] - cx, p[..., 1] - cy, p[..., 2] - cz) - self.radius
+        return norm3(p[..., 0] - cx, p[..., 1] - cy, p[..., 2] - cz) - self.radius
 
     def closest_point_xyz(self, x: float, y: float, z: float) -> tuple[float, float, float, bool]:
         cx, cy, cz = self._c
@@ -382,7 +383,7 @@ class Rectangle(Obstacle):
         a = np.minimum(np.maximum(d @ self.u, -ha), ha)
         b = np.minimum(np.maximum(d @ self.v, -hb), hb)
         cx, cy, cz, ux, uy, uz, vx, vy, vz = self._cuv
-        return _length3(p[..., 0] - (cx + a * ux + b * vx), p[..., 1] - (cy + a * uy + b * vy),
+        return norm3(p[..., 0] - (cx + a * ux + b * vx), p[..., 1] - (cy + a * uy + b * vy),
                         p[..., 2] - (cz + a * uz + b * vz))
 
     def closest_point_xyz(self, x: float, y: float, z: float) -> tuple[float, float, float, bool]:
@@ -452,7 +453,7 @@ class Box(Obstacle):
         p = _points(points)
         cx, cy, cz, hx, hy, hz = self._ch
         dx, dy, dz = np.abs(p[..., 0] - cx) - hx, np.abs(p[..., 1] - cy) - hy, np.abs(p[..., 2] - cz) - hz
-        outside = _length3(np.maximum(dx, 0.0), np.maximum(dy, 0.0), np.maximum(dz, 0.0))
+        outside = norm3(np.maximum(dx, 0.0), np.maximum(dy, 0.0), np.maximum(dz, 0.0))
         inside = np.minimum(np.maximum(np.maximum(dx, dy), dz), 0.0)
         return outside + inside
 
