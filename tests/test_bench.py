@@ -157,6 +157,34 @@ def test_obstacle_gap_against_dense_sampling() -> None:
             assert upper < 2e-3  # touching or crossing
 
 
+def test_polytope_gap_bounds_hold_and_are_tight() -> None:
+    """lower <= obstacle_gap <= upper for random plates and boxes, apart, touching and crossing,
+    and both within 1 cm of the gap for most separated pairs (they decide gap_at_least there)."""
+    from softarm_fmu.world.obstacles import Box
+
+    rng = np.random.default_rng(5)
+    tight = n_sep = 0
+    for _ in range(400):
+        obs = []
+        for _k in range(2):
+            c = rng.uniform(-0.1, 0.1, 3)
+            if rng.uniform() < 0.4:
+                obs.append(Box(c, rng.uniform(0.02, 0.08, 3)))
+            else:
+                u = rng.normal(size=3)
+                u /= np.linalg.norm(u)
+                v = np.cross(u, rng.normal(size=3))
+                v /= np.linalg.norm(v)
+                obs.append(Rectangle(c, u, v, rng.uniform(0.02, 0.3, 2)))
+        g = environments.obstacle_gap(obs[0], obs[1])
+        lo, hi = environments._polytope_gap_bounds(obs[0], obs[1])
+        assert lo <= g + 1e-12 and g <= hi + 1e-12, (obs, lo, g, hi)
+        if g > 1e-3:
+            n_sep += 1
+            tight += (hi - g < 0.01) and (g - lo < 0.01)
+    assert n_sep > 100 and tight > 0.8 * n_sep, (tight, n_sep)
+
+
 def test_gap_at_least_decides_as_obstacle_gap() -> None:
     """The staged test (bounding spheres, a shortened search, then the full one) gives the decision
     ``obstacle_gap >= min_gap`` in every case, also for thresholds a rounding error away from the gap."""

@@ -303,9 +303,9 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
 
     Any pair: the gap is at least ``|c_a - c_b| - R_a - R_b`` (bounding spheres) and at most
     ``|c_a - c_b|`` less the radii of spheres (a centre is a point of its obstacle), and for
-    two polytopes at most the distance of one's centre to the other (0 where inside).  Only
-    between those bounds (with :data:`GAP_SLACK` for rounding) is :func:`obstacle_gap`
-    computed; it is exact (closed-form segment distances) and never below the true gap,
+    two polytopes between the bounds of :func:`_polytope_gap_bounds` (the distance of two of
+    their points, a separating axis).  Only between those bounds (with :data:`GAP_SLACK` for
+    rounding) is :func:`obstacle_gap` computed; it is exact (closed-form segment distances) and never below the true gap,
     which is at least the lower bound above, so each shortcut gives its decision.
     """
     from ..world.obstacles import Box, Rectangle, Sphere
@@ -318,10 +318,62 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     near = centre - (a.radius if isinstance(a, Sphere) else 0.0) - (b.radius if isinstance(b, Sphere) else 0.0)
     if max(near, 0.0) < min_gap - GAP_SLACK:
         return False
-    if not (isinstance(a, Sphere) or isinstance(b, Sphere)) and max(
-            min(float(b.signed_distance(a.center)), float(a.signed_distance(b.center))), 0.0) < min_gap - GAP_SLACK:
-        return False
+    if not (isinstance(a, Sphere) or isinstance(b, Sphere)):
+        lower, upper = _polytope_gap_bounds(a, b)
+        if upper < min_gap - GAP_SLACK:
+            return False
+        if lower >= min_gap + GAP_SLACK:
+            return True
     return obstacle_gap(a, b) >= min_gap
+
+
+#: Alternating projections of :func:`_polytope_gap_bounds` from each centre.
+GAP_PROJECTIONS = 4
+
+
+def _extent(ob: Any, nx: float, ny: float, nz: float) -> float:
+    """Half-width of a rectangle or box along the unit vector ``n`` (its support about its centre)."""
+    from ..world.obstacles import Rectangle
+
+    if isinstance(ob, Rectangle):
+        ha, hb = 0.5 * float(ob.size[0]), 0.5 * float(ob.size[1])
+        u, v = ob.u.tolist(), ob.v.tolist()
+        return ha * abs(nx * u[0] + ny * u[1] + nz * u[2]) + hb * abs(nx * v[0] + ny * v[1] + nz * v[2])
+    hx, hy, hz = (0.5 * float(x) for x in ob.size)
+    return hx * abs(nx) + hy * abs(ny) + hz * abs(nz)
+
+
+def _polytope_gap_bounds(a: Any, b: Any) -> tuple[float, float]:
+    """``(lower, upper)`` bounds of the gap between two rectangles or boxes, in scalar arithmetic.
+
+    Upper: the distance of a point of ``a`` to a point of ``b``, the smallest over
+    :data:`GAP_PROJECTIONS` alternating projections (closest point of one to the last point of
+    the other) from each centre; 0 where a point of one is inside the other (they intersect).
+    Lower: the separation along the last pair's direction ``n`` (a separating-axis bound, true
+    for every unit vector): ``n . (c_b - c_a)`` less both half-widths along ``n``.
+    """
+    best, pair = math.inf, None
+    for first, second in ((a, b), (b, a)):
+        x = tuple(first.center.tolist())
+        for _ in range(GAP_PROJECTIONS):
+            *y, inside = second.closest_point_xyz(*x)
+            d = math.dist(x, y)
+            if inside or d == 0.0:
+                return -math.inf, 0.0
+            if d < best:
+                best, pair = d, ((x, y) if first is a else (y, x))  # (point of a, point of b)
+            *x, inside = first.closest_point_xyz(*y)
+            d = math.dist(x, y)
+            if inside or d == 0.0:
+                return -math.inf, 0.0
+            if d < best:
+                best, pair = d, ((x, y) if first is a else (y, x))
+    assert pair is not None
+    pa, pb = pair
+    nx, ny, nz = ((q - p) / best for p, q in zip(pa, pb))
+    ca, cb = a.center.tolist(), b.center.tolist()
+    sep = nx * (cb[0] - ca[0]) + ny * (cb[1] - ca[1]) + nz * (cb[2] - ca[2])
+    return sep - _extent(a, nx, ny, nz) - _extent(b, nx, ny, nz), best
 
 
 def _facing(psi: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
