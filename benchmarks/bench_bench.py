@@ -13,17 +13,21 @@ Measured in one run, side by side, for each engine (``python``: the Python contr
    this process by :func:`softarm_fmu.studies.bench.run_one` after its environment was
    generated: the closed-loop steps/s of the co-simulation itself (``steps / wall_time_s``,
    instantiation to termination) and the whole run's time (co-simulation, metrics, collision
-   details); the median of 3 passes over them.  Measured again right before each executor
-   (the ``alone`` column), so that the ratio compares the two in the same state of a
-   shared machine;
+   details); the median of 3 passes over them at the start, and 2 passes again after each
+   executor.  An executor's ``alone`` column is the mean of the measurements right before and
+   right after it, so that the ratio compares the two in the same state of a shared machine
+   whose speed drifts over minutes;
 2. **bench** -- :func:`softarm_fmu.studies.bench.run_bench` over ``--seeds`` seeds (3 runs each,
    environment cache emptied first, so generation is counted) serially, in a pool of
    ``--workers`` spawned processes, and on a Dask LocalCluster of ``--workers`` processes
    (python engine only; cluster start-up included in the wall time, and reported apart):
    wall time, runs/s, steps/s *per worker* (all steps / wall / workers) next to the alone
-   figure of the same engine, and the **fraction of the time outside the co-simulation loop**,
-   ``1 - sum(wall_time_s of the rows) / (wall x workers)`` (environment generation, metrics,
-   collision details, result handling, pool start-up).
+   figure of the same engine, the speed of the bench's own loops against it ("its loop":
+   ``sum(steps) / sum(wall_time_s of the rows)`` over the alone figure -- below 100 % where
+   the workers slow each other down on a shared machine), and the **fraction of the time
+   outside the co-simulation loop**, ``1 - sum(wall_time_s of the rows) / (wall x workers)``
+   (environment generation, metrics, collision details, result handling, pool start-up).
+   "vs alone" is close to "its loop" times one minus "outside loop".
 
 The rows of every executor and engine are compared with the first's (all columns but the
 timings; tip mode: the C controller repeats the Python arithmetic, so they are equal).
@@ -53,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=1000, help="bench seeds per executor (default 1000)")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--alone", type=int, default=20, help="seeds whose runs are timed alone (default 20)")
+    ap.add_argument("--alone", type=int, default=60, help="seeds whose runs are timed alone (default 60)")
     ap.add_argument("--fmi", type=int, default=2, choices=[2, 3])
     ap.add_argument("--executors", default="serial,pool,dask", help="comma list of serial, pool, dask")
     ap.add_argument("--engines", default="python,c", help="comma list of python, c (default both)")
@@ -120,10 +124,25 @@ def main(argv: list[str] | None = None) -> int:
             results.append({"runs": len(alone), "steps": steps, "closed_loop_steps_per_s": steps / loop,
                             "run_steps_per_s": steps / per_run,
                             "median_run_s": statistics.median(x[2] for x in alone)})
-        results.sort(key=lambda d: d["closed_loop_steps_per_s"])
-        a = dict(results[len(results) // 2])
+        a = dict(results[0])
+        for k in ("closed_loop_steps_per_s", "run_steps_per_s", "median_run_s"):
+            a[k] = statistics.median(d[k] for d in results)
         a.update(passes=[d["closed_loop_steps_per_s"] for d in results], wall_s=time.perf_counter() - t0,
                  load_before=l0, load_after=_load())
+        return a
+
+    def alone_now(engine: str, alone_seeds: list[int], passes: int) -> dict:
+        bench._init_worker(str(fmu), [], *([] if nav is None else [str(nav)]))
+        for s in alone_seeds:
+            bench._environment(s, args.env)
+        return measure_alone(engine, alone_seeds, passes)
+
+    def bracket(before: dict, after: dict) -> dict:
+        """The alone figure of an executor: the mean of the measurements right before and right after it."""
+        a = dict(before)
+        for k in ("closed_loop_steps_per_s", "run_steps_per_s"):
+            a[k] = 0.5 * (before[k] + after[k])
+        a["before"], a["after"] = before["closed_loop_steps_per_s"], after["closed_loop_steps_per_s"]
         return a
 
     for engine in engines:
@@ -141,12 +160,12 @@ def main(argv: list[str] | None = None) -> int:
               f"load {a['load_before']:.2f} -> {a['load_after']:.2f}):\n"
               f"  closed loop {a['closed_loop_steps_per_s']:,.0f} steps/s; whole run (loop, metrics, "
               f"collisions) {a['run_steps_per_s']:,.0f} steps/s; median run {a['median_run_s']:.3f} s\n"
-              f"  (measured again right before each executor: its 'alone' column)")
+              f"  (measured again after each executor, 2 passes; an executor's 'alone' column is the mean of the "
+              f"measurements right before and right after it)")
 
         # 2. the bench through each executor
         print(f"{'executor':<22} {'wall [s]':>9} {'start-up [s]':>12} {'runs/s':>8} {'steps/s/worker':>15} "
-              f"{'alone':>8} {'vs alone loop':>13} {'outside loop':>12} {'load before/after':>18}")
-        first = True
+              f"{'alone':>8} {'vs alone loop':>13} {'its loop':>9} {'outside loop':>12} {'load before/after':>18}")
         for ex in [e.strip() for e in args.executors.split(",") if e.strip()]:
             kw: dict = {"modes": (args.avoidance,), "distribution": args.env}
             if engine != "python":
@@ -167,12 +186,7 @@ def main(argv: list[str] | None = None) -> int:
                 workers = args.workers
             elif ex != "serial":
                 raise SystemExit(f"unknown executor {ex!r}")
-            if not first:
-                bench._init_worker(str(fmu), [], *([] if nav is None else [str(nav)]))
-                for s in alone_seeds:
-                    bench._environment(s, args.env)
-                a = measure_alone(engine, alone_seeds)
-            first = False
+            before = a  # measured right before: at the start, or after the executor before this one
             bench._environment_cached.cache_clear()  # the bench generates its environments
             lb = _load()
             t0 = time.perf_counter()
@@ -188,14 +202,18 @@ def main(argv: list[str] | None = None) -> int:
                 client.close()
                 cluster.close()
             la = _load()
+            a = alone_now(engine, alone_seeds, 2)  # right after this executor (and before the next)
+            al = bracket(before, a)
             st = sum(int(r.get("steps") or 0) for r in rows)
             loop_s = sum(float(r.get("wall_time_s") or 0.0) for r in rows)
             errors = sum(bool(r.get("error")) for r in rows)
             d = {"engine": engine, "executor": ex, "wall_s": wall, "startup_s": startup, "runs": len(rows),
                  "steps": st, "runs_per_s": len(rows) / wall, "steps_per_s_per_worker": st / wall / workers,
-                 "alone_steps_per_s": a["closed_loop_steps_per_s"],
-                 "vs_alone_loop": st / wall / workers / a["closed_loop_steps_per_s"],
+                 "alone_steps_per_s": al["closed_loop_steps_per_s"],
+                 "vs_alone_loop": st / wall / workers / al["closed_loop_steps_per_s"],
                  "loop_s": loop_s, "outside_loop_fraction": 1.0 - loop_s / (wall * workers),
+                 "loop_vs_alone": (st / loop_s / al["closed_loop_steps_per_s"]) if loop_s > 0 else float("nan"),
+                 "alone_before": al["before"], "alone_after": al["after"],
                  "workers": workers, "errors": errors, "load_before": lb, "load_after": la}
             if args.extrapolate_to:
                 d["extrapolated_wall_s"] = (wall - startup) * args.extrapolate_to / args.seeds + startup
@@ -203,8 +221,8 @@ def main(argv: list[str] | None = None) -> int:
             label = {"serial": "serial", "pool": f"pool, {workers} processes",
                      "dask": f"dask LocalCluster({workers})"}[ex]
             print(f"{label:<22} {wall:9.2f} {startup:12.1f} {d['runs_per_s']:8.2f} "
-                  f"{d['steps_per_s_per_worker']:15,.0f} {a['closed_loop_steps_per_s']:8,.0f} "
-                  f"{d['vs_alone_loop']:12.0%} "
+                  f"{d['steps_per_s_per_worker']:15,.0f} {al['closed_loop_steps_per_s']:8,.0f} "
+                  f"{d['vs_alone_loop']:12.0%} {d['loop_vs_alone']:9.0%} "
                   f"{d['outside_loop_fraction']:12.1%} {lb:8.2f} / {la:<8.2f}"
                   + (f"  ({errors} errors)" if errors else ""))
             d["rows_equal_first"] = _compare(f"{engine}/{label}", rows)
