@@ -107,6 +107,25 @@ def test_kernel_with_every_sampling_option(n_samples: int, n_brackets: int) -> N
               tube_closest(*cfg, obs, 0.015, kernel="numpy", **opts))
 
 
+@pytest.mark.parametrize("offset, scale", [(100.0, 1.0), (0.0, 20.0), (-3e3, 5.0)])
+def test_kernel_far_from_the_origin_and_on_long_arcs(offset: float, scale: float) -> None:
+    """The coarse pass's points (a rotation recurrence, not a sine per point) are off by rounding
+    that grows with the coordinates; its slack grows with them, so the answer is still numpy's."""
+    for seed in range(4):
+        bx, by, kappa, phi, l = _smooth(150, 70 + seed)
+        cfg = (bx * scale + offset, by * scale - offset, kappa / scale, phi, l * scale)
+        obs = []
+        for ob in _obstacles(70 + seed, True):
+            c = ob.center * scale + np.array([offset, -offset, 0.0])
+            if isinstance(ob, Rectangle):
+                obs.append(Rectangle(c, ob.u, ob.v, ob.size * scale))
+            elif isinstance(ob, Box):
+                obs.append(Box(c, ob.size * scale))
+            else:
+                obs.append(Sphere(c, ob.radius * scale))
+        _same(tube_closest(*cfg, obs, 0.015 * scale, kernel="c"), tube_closest(*cfg, obs, 0.015 * scale, kernel="numpy"))
+
+
 def test_kernel_on_a_collision_and_a_tie() -> None:
     """A plate crossed by the arm (distance 0 at many samples: the first one wins) and the same
     plate twice (the first obstacle wins)."""
@@ -138,11 +157,12 @@ def test_without_a_compiler_numpy_computes_and_says_why(monkeypatch: pytest.Monk
 
 
 def test_the_library_is_built_once_per_source(tmp_path) -> None:
+    (tmp_path / "tube_closest-0123456789abcdef.so").write_bytes(b"a build of another source")
     first = tube_kernel._build(tube_kernel.source_path(), tmp_path)
     stamp = first.stat().st_mtime_ns
     assert tube_kernel._build(tube_kernel.source_path(), tmp_path) == first
     assert first.stat().st_mtime_ns == stamp
-    assert [p.name for p in tmp_path.iterdir()] == [first.name]  # no temporary file left
+    assert [p.name for p in tmp_path.iterdir()] == [first.name]  # no temporary file, no older build left
 
 
 def test_bad_kernel_options_are_refused() -> None:

@@ -126,6 +126,32 @@ static double sample(const obstacle *o, const config *c, int n, double *f, doubl
     return n > 1 ? 0.5 * lb : f[0];
 }
 
+/* Relative bound of the error of coarse_points' points against arc_xyz's (rounding of the rotation
+ * recurrence: about 1e-15 of the coordinates' size), far below the margin of the search. */
+static const double COARSE_SLACK = 1e-13;
+
+/* The n points p(l j / (n - 1)) of the coarse pass, pts[3 j ..], by rotating (sin psi, cos psi) by
+ * the step angle instead of a sine and cosine per point: not arc_xyz's numbers but within
+ * COARSE_SLACK (1 + |bx| + |by| + l) of them, which only bounds and excludes (the values refined
+ * are arc_xyz's). */
+static void coarse_points(const config *c, int n, double *pts) {
+    int tiny = c->kappa < KAPPA_TINY;
+    double k = tiny ? 1.0 : c->kappa;
+    double step = 0.5 * k * (c->l / (double)(n - 1));
+    double ss = sin(step), cs = cos(step), sp = 0.0, cp = 1.0;
+    for (int j = 0; j < n; j++) {
+        double s = c->l * ((double)j / (double)(n - 1));
+        double two_sp_k = 2.0 * sp / k;
+        double r = tiny ? 0.0 : two_sp_k * sp;
+        pts[3 * j] = c->bx + r * c->cphi;
+        pts[3 * j + 1] = c->by + r * c->sphi;
+        pts[3 * j + 2] = tiny ? s : two_sp_k * cp;
+        double sn = sp * cs + cp * ss;
+        cp = cp * cs - sp * ss;
+        sp = sn;
+    }
+}
+
 /* The bounded Brent search of one bracketing triple (_refine_triples, element by element).
  * Every third step, a bracket whose 1-Lipschitz lower bound exceeds *upper + margin stops
  * with +inf (it cannot hold the minimum). */
@@ -253,11 +279,13 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
     int nbuf = n_samples > n_coarse ? n_samples : n_coarse;
     double *f = malloc((size_t)nbuf * sizeof *f);
     int *jbuf = malloc((size_t)(2 * n_samples + 2) * sizeof *jbuf);
-    if (!cand || !cfg || !f || !jbuf) {
+    double *pts = malloc((size_t)(3 * (n_coarse > 0 ? n_coarse : 1)) * sizeof *pts);
+    if (!cand || !cfg || !f || !jbuf || !pts) {
         free(cand);
         free(cfg);
         free(f);
         free(jbuf);
+        free(pts);
         return -1;
     }
     for (long k = 0; k < P; k++) {
@@ -266,18 +294,30 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
     }
     double h;
     for (long m = 0; m < M; m++) {
-        obstacle o = {kind[m], par + TC_PAR * m};
         best_v[m] = INFINITY;
         best_k[m] = -1;
         best_s[m] = 0.0;
-        for (long k = 0; k < P; k++) {
+    }
+    for (long k = 0; k < P; k++) {
+        /* the coarse samples' points once per configuration, for every obstacle */
+        if (n_coarse) coarse_points(&cfg[k], n_coarse, pts);
+        for (long m = 0; m < M; m++) {
             candidate *cd = &cand[m * P + k];
             cd->k = k;
             cd->m = m;
             cd->lb = -INFINITY;
             if (n_coarse) {
-                cd->lb = sample(&o, &cfg[k], n_coarse, f, &h);
-                for (int j = 0; j < n_coarse; j++) upper = dmin(upper, f[j]);
+                obstacle o = {kind[m], par + TC_PAR * m};
+                const config *c = &cfg[k];
+                double hc = c->l / (double)(n_coarse - 1), lb = INFINITY;
+                /* the points are within slack of the arc's: so are the distances (1-Lipschitz) */
+                double slack = COARSE_SLACK * (1.0 + fabs(c->bx) + fabs(c->by) + c->l);
+                for (int j = 0; j < n_coarse; j++) {
+                    f[j] = sd(&o, pts[3 * j], pts[3 * j + 1], pts[3 * j + 2]);
+                    upper = dmin(upper, f[j] + slack);
+                    if (j > 0) lb = dmin(lb, f[j - 1] + f[j] - hc);
+                }
+                cd->lb = (n_coarse > 1 ? 0.5 * lb : f[0]) - slack;
             }
         }
     }
@@ -304,5 +344,6 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
     free(cfg);
     free(f);
     free(jbuf);
+    free(pts);
     return 0;
 }

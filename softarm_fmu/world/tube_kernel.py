@@ -73,6 +73,12 @@ def _build(src: Path, out_dir: Path) -> Path:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+    for old in out_dir.glob("tube_closest-*.so"):  # builds of other sources (a process using one keeps its copy)
+        if old != lib:
+            try:
+                old.unlink()
+            except OSError:
+                pass
     return lib
 
 
