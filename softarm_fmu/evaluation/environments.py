@@ -88,6 +88,7 @@ rules above decide whether an obstacle is kept (the same for every kind).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Union
@@ -98,6 +99,7 @@ from ..errors import ParameterError, SoftArmError
 from ..controller.gains import Gains
 from ..controller.redundancy import arm_length
 from ..variables import N_BODY
+from ..world.obstacles import Box, Rectangle, Sphere, min_signed_distance
 
 __all__ = [
     "PaperSpec",
@@ -258,8 +260,6 @@ _BOX_EDGES: tuple[list[int], list[int]] = tuple(  # type: ignore[assignment]
 
 def _edges(ob: Any) -> tuple[np.ndarray, np.ndarray]:
     """End points ``(a, b)`` of the edges of a rectangle (4) or a box (12)."""
-    from ..world.obstacles import Box, Rectangle
-
     c = ob.corners()
     if isinstance(ob, Rectangle):
         return c, np.roll(c, -1, axis=0)
@@ -278,8 +278,6 @@ def obstacle_gap(a: Any, b: Any) -> float:
     touches the other, so it is the minimum over the edges of each of
     :meth:`~softarm_fmu.world.obstacles.Obstacle.segment_distance` to the other one.
     """
-    from ..world.obstacles import Box, Rectangle, Sphere
-
     if isinstance(a, Sphere):
         return float(b.signed_distance(a.center)) - a.radius
     if isinstance(b, Sphere):
@@ -308,8 +306,6 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     rounding) is :func:`obstacle_gap` computed; it is exact (closed-form segment distances) and never below the true gap,
     which is at least the lower bound above, so each shortcut gives its decision.
     """
-    from ..world.obstacles import Box, Rectangle, Sphere
-
     if not (isinstance(a, (Sphere, Rectangle, Box)) and isinstance(b, (Sphere, Rectangle, Box))):
         return obstacle_gap(a, b) >= min_gap
     centre = math.dist(a.center.tolist(), b.center.tolist())
@@ -333,8 +329,6 @@ GAP_PROJECTIONS = 4
 
 def _extent(ob: Any, nx: float, ny: float, nz: float) -> float:
     """Half-width of a rectangle or box along the unit vector ``n`` (its support about its centre)."""
-    from ..world.obstacles import Rectangle
-
     if isinstance(ob, Rectangle):
         ha, hb = 0.5 * float(ob.size[0]), 0.5 * float(ob.size[1])
         u, v = ob.u.tolist(), ob.v.tolist()
@@ -382,16 +376,21 @@ def _facing(psi: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([-n[1], n[0], 0.0]), np.array([0.0, 0.0, 1.0])
 
 
+@functools.lru_cache(maxsize=16)
+def _lateral(psi: float) -> np.ndarray:
+    """The horizontal unit vector to the left of heading ``psi``, read-only: shared by the draws of a scene."""
+    lat = np.array([-math.sin(psi), math.cos(psi), 0.0])
+    lat.flags.writeable = False
+    return lat
+
+
 def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, goal: np.ndarray,
                     psi: float, kind: str | None = None) -> tuple[Any, str]:
     """One obstacle of the ``paper`` distribution on the way from ``tip0`` to ``goal``.
 
     ``kind`` given: that kind (the ``mixed`` distribution has drawn it already).
     """
-    from ..world.obstacles import Rectangle, Sphere
-
-    d_hat = np.array([math.cos(psi), math.sin(psi), 0.0])
-    lat = np.array([-d_hat[1], d_hat[0], 0.0])
+    lat = _lateral(psi)
     if kind is None:
         kind = spec.kinds[int(rng.integers(len(spec.kinds)))]
     s = rng.uniform(*spec.along)
@@ -418,13 +417,10 @@ def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray,
 def _body_obstacle(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, goal: np.ndarray,
                    psi: float, r: float) -> tuple[Any, str] | None:
     """One obstacle of the ``body``/``mixed`` distributions; ``None`` if its kind does not fit here."""
-    from ..world.obstacles import Box, Rectangle, Sphere
-
     kind = spec.kinds[int(rng.integers(len(spec.kinds)))]
     if kind in ("wall", "plate", "sphere"):
         return _paper_obstacle(rng, spec, tip0, goal, psi, kind=kind)  # type: ignore[arg-type]
-    d_hat = np.array([math.cos(psi), math.sin(psi), 0.0])
-    lat = np.array([-d_hat[1], d_hat[0], 0.0])
+    lat = _lateral(psi)
     s = rng.uniform(*spec.along)
     on_path = tip0 + s * (goal - tip0) + rng.normal(0.0, spec.lateral_sigma) * lat
     zp = float(on_path[2])
@@ -518,8 +514,6 @@ def _fits(ob: Any, placed: list[Any], keep_out: np.ndarray, tip0: np.ndarray, r:
 def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, body0: np.ndarray,
                 r: float) -> tuple[np.ndarray, list[Any], list[str]] | None:
     """Goal and obstacles of the ``paper`` distribution, or ``None`` if an obstacle did not fit."""
-    from ..world.obstacles import min_signed_distance
-
     psi, goal, keep_out = _draw_goal(rng, spec, tip0, body0)
     obstacles: list[Any] = []
     kinds: list[str] = []
@@ -540,8 +534,6 @@ def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, bod
 
 
 def _draw_clutter(rng: np.random.Generator, spec: ClutterSpec, tip0: np.ndarray) -> tuple[np.ndarray, list[Any], list[str]]:
-    from ..world.obstacles import Rectangle, Sphere
-
     psi = rng.uniform(-math.pi, math.pi)
     dist = rng.uniform(*spec.goal_distance)
     hz = rng.uniform(*spec.goal_height)
@@ -583,7 +575,6 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
     SoftArmError
         If no valid environment is found in :data:`MAX_TRIES` attempts.
     """
-    from ..world.obstacles import min_signed_distance
     from ..world.scenario import Goal, Scenario
     from ..variables import Q_START_DEFAULT, TABLE1
 
