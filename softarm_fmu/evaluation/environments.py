@@ -303,8 +303,8 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     ``|c_a - c_b|`` less the radii of spheres (a centre is a point of its obstacle), and for
     two polytopes between the bounds of :func:`_polytope_gap_bounds` (the distance of two of
     their points, a separating axis).  Only between those bounds (with :data:`GAP_SLACK` for
-    rounding) is :func:`obstacle_gap` computed; it is exact (closed-form segment distances) and never below the true gap,
-    which is at least the lower bound above, so each shortcut gives its decision.
+    rounding) is :func:`obstacle_gap` computed; it is exact (closed-form segment distances),
+    so each shortcut gives its decision.
     """
     if not (isinstance(a, (Sphere, Rectangle, Box)) and isinstance(b, (Sphere, Rectangle, Box))):
         return obstacle_gap(a, b) >= min_gap

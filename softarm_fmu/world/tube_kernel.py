@@ -6,7 +6,7 @@ the brackets, the end proof, the Brent search), so it returns the values numpy r
 for bit where numpy's ``sin``/``cos`` are the C library's (checked by ``tests/test_tube_kernel.py``).
 It differs in order only: it refines the configurations in increasing order of their proven
 lower bound and stops where no bound can reach the smallest value found, which numpy's
-whole-array passes cannot; on the bench's recordings that is 5-10 times faster.
+whole-array passes cannot; on the bench's recordings that is about 4 times faster (2.2 -> 0.5 ms a run).
 
 The shared library is compiled on first use with the project's C compiler
 (:func:`softarm_fmu.resources.compiler`, ``-O2 -ffp-contract=off``: no fused multiply-add,
