@@ -14,7 +14,7 @@ from softarm_fmu.studies import bench
 from softarm_fmu.evaluation import environments
 from softarm_fmu.errors import ParameterError
 from softarm_fmu.evaluation.metrics import wilson_interval
-from softarm_fmu.world.obstacles import Rectangle, Sphere, min_signed_distance
+from softarm_fmu.world.obstacles import Box, Rectangle, Sphere, min_signed_distance
 from softarm_fmu.world.scenario import parse_scenario
 from softarm_fmu.variables import Q_START_DEFAULT, TABLE1
 
@@ -134,20 +134,26 @@ def _sampled_gap(a, b, n: int = 41) -> float:
     return float(np.min(np.asarray(b.signed_distance(pts))))
 
 
+def _random_obstacle(rng: np.random.Generator, spread: float, p_sphere: float, p_box: float,
+                     plate_max: float) -> Sphere | Box | Rectangle:
+    """A sphere, box or plate (with these chances) centred within ``spread`` of the origin."""
+    c = rng.uniform(-spread, spread, 3)
+    x = rng.uniform()
+    if x < p_sphere:
+        return Sphere(c, float(rng.uniform(0.01, 0.04)))
+    if x < p_sphere + p_box:
+        return Box(c, rng.uniform(0.02, 0.08, 3))
+    u = rng.normal(size=3)
+    u /= np.linalg.norm(u)
+    v = np.cross(u, rng.normal(size=3))
+    v /= np.linalg.norm(v)
+    return Rectangle(c, u, v, rng.uniform(0.02, plate_max, 2))
+
+
 def test_obstacle_gap_against_dense_sampling() -> None:
     rng = np.random.default_rng(3)
     for _ in range(60):
-        obs = []
-        for _k in range(2):
-            c = rng.uniform(-0.1, 0.1, 3)
-            if rng.uniform() < 0.4:
-                obs.append(Sphere(c, float(rng.uniform(0.01, 0.04))))
-            else:
-                u = rng.normal(size=3)
-                u /= np.linalg.norm(u)
-                v = np.cross(u, rng.normal(size=3))
-                v /= np.linalg.norm(v)
-                obs.append(Rectangle(c, u, v, rng.uniform(0.02, 0.12, 2)))
+        obs = [_random_obstacle(rng, 0.1, p_sphere=0.4, p_box=0.0, plate_max=0.12) for _k in range(2)]
         g = environments.obstacle_gap(obs[0], obs[1])
         assert g == pytest.approx(environments.obstacle_gap(obs[1], obs[0]), abs=1e-9)
         upper = min(_sampled_gap(obs[0], obs[1], 121), _sampled_gap(obs[1], obs[0], 121))
@@ -160,22 +166,10 @@ def test_obstacle_gap_against_dense_sampling() -> None:
 def test_polytope_gap_bounds_hold_and_are_tight() -> None:
     """lower <= obstacle_gap <= upper for random plates and boxes, apart, touching and crossing,
     and both within 1 cm of the gap for most separated pairs (they decide gap_at_least there)."""
-    from softarm_fmu.world.obstacles import Box
-
     rng = np.random.default_rng(5)
     tight = n_sep = 0
     for _ in range(400):
-        obs = []
-        for _k in range(2):
-            c = rng.uniform(-0.1, 0.1, 3)
-            if rng.uniform() < 0.4:
-                obs.append(Box(c, rng.uniform(0.02, 0.08, 3)))
-            else:
-                u = rng.normal(size=3)
-                u /= np.linalg.norm(u)
-                v = np.cross(u, rng.normal(size=3))
-                v /= np.linalg.norm(v)
-                obs.append(Rectangle(c, u, v, rng.uniform(0.02, 0.3, 2)))
+        obs = [_random_obstacle(rng, 0.1, p_sphere=0.0, p_box=0.4, plate_max=0.3) for _k in range(2)]
         g = environments.obstacle_gap(obs[0], obs[1])
         lo, hi = environments._polytope_gap_bounds(obs[0], obs[1])
         assert lo <= g + 1e-12 and g <= hi + 1e-12, (obs, lo, g, hi)
@@ -188,25 +182,10 @@ def test_polytope_gap_bounds_hold_and_are_tight() -> None:
 def test_gap_at_least_decides_as_obstacle_gap() -> None:
     """The staged test (bounding spheres, a shortened search, then the full one) gives the decision
     ``obstacle_gap >= min_gap`` in every case, also for thresholds a rounding error away from the gap."""
-    from softarm_fmu.world.obstacles import Box
-
     rng = np.random.default_rng(11)
     checked = 0
     for _ in range(150):
-        obs = []
-        for _k in range(2):
-            c = rng.uniform(-0.08, 0.08, 3)
-            x = rng.uniform()
-            if x < 0.2:
-                obs.append(Sphere(c, float(rng.uniform(0.01, 0.04))))
-            elif x < 0.5:
-                obs.append(Box(c, rng.uniform(0.02, 0.08, 3)))
-            else:
-                u = rng.normal(size=3)
-                u /= np.linalg.norm(u)
-                v = np.cross(u, rng.normal(size=3))
-                v /= np.linalg.norm(v)
-                obs.append(Rectangle(c, u, v, rng.uniform(0.02, 0.4, 2)))
+        obs = [_random_obstacle(rng, 0.08, p_sphere=0.2, p_box=0.3, plate_max=0.4) for _k in range(2)]
         g = environments.obstacle_gap(obs[0], obs[1])
         for m in (0.04, 0.001, g, np.nextafter(g, np.inf), np.nextafter(g, -np.inf), g + 1e-10, g - 1e-10,
                   g + 1e-4, g - 1e-4):
@@ -254,8 +233,6 @@ def test_collision_details_sees_a_plate_crossed_between_samples() -> None:
 def test_path_segment_distance_equals_the_search_over_every_segment() -> None:
     """Bit for bit: the minimum and the touch flags of the pruned search are those of
     ``segment_distance`` over all segments (random walks past, into and through obstacles)."""
-    from softarm_fmu.world.obstacles import Box
-
     rng = np.random.default_rng(5)
     obs = [Sphere(np.array([0.05, 0.0, 0.1]), 0.02), Box(np.array([0.05, 0.02, 0.05]), np.array([0.03, 0.04, 0.05])),
            Rectangle(np.array([0.05, 0.0, 0.1]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), np.array([0.1, 0.1]))]

@@ -18,6 +18,7 @@ from softarm_fmu.errors import BuildError, ParameterError
 from softarm_fmu.world import tube_kernel
 from softarm_fmu.world.clearance import tube_closest
 from softarm_fmu.world.obstacles import Box, Obstacle, Rectangle, Sphere
+from test_clearance import _recording as _scattered  # random configurations, straight ones first
 
 
 def _trig_is_libm() -> bool:
@@ -48,14 +49,6 @@ def _smooth(T: int, seed: int) -> tuple[np.ndarray, ...]:
     kappa = np.abs(drift(0.0, 9.0))
     kappa[: T // 10] = 0.0  # starts straight, as the bench's runs do
     return drift(-0.1, 0.1), drift(-0.1, 0.1), kappa, drift(-math.pi, math.pi), np.abs(drift(0.15, 0.35))
-
-
-def _scattered(T: int, seed: int) -> tuple[np.ndarray, ...]:
-    rng = np.random.default_rng(seed)
-    k = rng.uniform(0.0, 16.0, T)
-    k[:5] = [0.0, 0.0, 1e-12, 1e-7, 1e-3]
-    return (rng.uniform(-0.1, 0.1, T), rng.uniform(-0.1, 0.1, T), k,
-            rng.uniform(-math.pi, math.pi, T), rng.uniform(0.08, 0.3, T))
 
 
 def _obstacles(seed: int, spheres: bool) -> list[Obstacle]:
