@@ -25,8 +25,9 @@ one CPU (``os.sched_setaffinity``, where available):
 then also reads ``phi``, ``length`` and ``J_body`` from the plant.  The load average
 before and after is printed: the machine may be shared.
 
-Target: at least 5,000 closed-loop steps/s, i.e. 100 x real time at
-dt = 0.02 s, in either mode.
+Targets: at least 5,000 closed-loop steps/s (100 x real time at dt = 0.02 s) in either mode, and
+at least 20,000 in tip mode on fig7, on one core of a quiet machine (the studies' target: a
+bench of thousands of scenes at the speed of its loop).
 """
 from __future__ import annotations
 
@@ -147,8 +148,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"4. engine c (SoftArmNav in the loop): median {statistics.median(er):,.0f} steps/s "
               f"({statistics.median(er) / statistics.median(rates):.2f} x the Python controller's); "
               f"recording {'identical to' if same else 'DIFFERENT from'} 1.")
-    ok = statistics.median(rates) >= 5000
-    print(f"target >= 5,000 steps/s: {'met' if ok else 'NOT met'}")
+    target = 20_000 if (av == "tip" and args.scenario == "fig7") else 5_000
+    ok = statistics.median(rates) >= target
+    print(f"target >= {target:,} steps/s ({'tip mode, fig7' if target == 20_000 else 'either mode'}): "
+          f"{'met' if ok else 'NOT met'}")
     if load0 is not None:
         l1 = os.getloadavg()
         print(f"load average after: {l1[0]:.2f} {l1[1]:.2f} {l1[2]:.2f}")
