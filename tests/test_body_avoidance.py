@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.linalg
 import pytest
 
 import reference_model as rm
@@ -136,10 +137,12 @@ def test_null_space_correction_keeps_the_tip_velocity_and_moves_the_body_point()
     np.testing.assert_allclose(J @ dq, 0.0, atol=1e-12 * np.abs(dq).max() * 1e3)
     # nearly undamped: the least-squares best in the null space (rank 2: the base moves the shape,
     # the third null direction -- pressure against equal tensions -- moves nothing)
-    Js = J * s
-    Ns = np.eye(6) - np.linalg.pinv(Js) @ Js
-    w, *_ = np.linalg.lstsq((Ji * s) @ Ns, e, rcond=None)
-    np.testing.assert_allclose(Ji @ dq, (Ji * s) @ Ns @ w, atol=1e-9)
+    # (an orthonormal basis of the null space, and a cutoff well above rounding: A's third singular
+    # value is ~1e-16 of its first, and a least squares that keeps it returns 1e13-sized noise)
+    Z = scipy.linalg.null_space(J * s)
+    Az = (Ji * s) @ Z
+    w, *_ = np.linalg.lstsq(Az, e, rcond=1e-10)
+    np.testing.assert_allclose(Ji @ dq, Az @ w, atol=1e-9)
     assert np.linalg.norm(Ji @ dq - e) < np.linalg.norm(e)
 
 
