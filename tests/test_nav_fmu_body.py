@@ -83,18 +83,26 @@ def _jacobian_at_reversed(J_body, sigma):
     return 0.5 * t * (t + 1.0) * Jb[k + 1] + (1.0 - t * t) * Jb[k] + 0.5 * t * (t - 1.0) * Jb[k - 1]
 
 
-def _python(sc, kind: str, plant_fmu, reorder: bool = False):
+def _python(sc, kind: str, plant_fmu, reorder: bool = False, safety: bool = True):
     """The Python controller's body-mode run (``reorder``: the same mathematics in another floating-point
-    order -- ``np.linalg.solve(A, b)`` as ``inv(A) @ b`` and the Jacobian interpolation summed backwards)."""
+    order -- ``np.linalg.solve(A, b)`` as ``inv(A) @ b`` and the Jacobian interpolation summed backwards;
+    ``safety=False``: ``Controller(safety=False)``, the far field only)."""
+    kw = {}
+    if not safety:
+        def make(p):
+            return Controller(Gains(), PlantInfo.from_values(p), sc.goals, Sensor(sc.obstacles, Gains().r_l),
+                              kind=kind, avoidance="body", safety=False)
+
+        kw["make_controller"] = make
     if not reorder:
-        return execute(sc, kind, fmu=plant_fmu, avoidance="body")
+        return execute(sc, kind, fmu=plant_fmu, avoidance="body", **kw)
     import softarm_fmu.controller.core as core
 
     solve, jat = np.linalg.solve, core.jacobian_at
     np.linalg.solve = lambda A, b: np.linalg.inv(A) @ b
     core.jacobian_at = _jacobian_at_reversed
     try:
-        return execute(sc, kind, fmu=plant_fmu, avoidance="body")
+        return execute(sc, kind, fmu=plant_fmu, avoidance="body", **kw)
     finally:
         np.linalg.solve, core.jacobian_at = solve, jat
 
@@ -127,47 +135,47 @@ def _switch(rec, p, span) -> dict:
             "switch": flip or 1e-12 < ds <= 10 * body_mod.GOLDEN_TOL}
 
 
-def _replay(sc, kind: str, o, nav) -> dict:
+def _replay(sc, kind: str, o, nav, safety: bool = True) -> dict:
     """Python controller and SoftArmNav fed the Python run's plant outputs, step by step."""
     rec, plant = o.result.rec, o.result.plant
     span = np.asarray(plant.q_max) - np.asarray(plant.q_min)
     pc = Controller(Gains(), PlantInfo.from_values(plant), sc.goals, Sensor(sc.obstacles, Gains().r_l), kind=kind,
-                    avoidance="body")
+                    avoidance="body", safety=safety)
     pc.reset(rec.q[0], rec.x_tip[0])
     worst = worst_tele = 0.0
-    safety = guarded = 0
+    safety_steps = guarded = 0
     nan_same = True
-    with NavFMUController(nav, _params(sc, kind, plant)) as fc:
+    with NavFMUController(nav, _params(sc, kind, plant, safety=safety)) as fc:
         fc.reset(rec.q[0], rec.x_tip[0])
         for k in range(rec.n - 1):
             args = [rec.channels[n][k] for n in pc.inputs]
             a, b = pc.step(*args), fc.step(*args)
             worst = max(worst, float(np.max(np.abs(a - b) / span)))
-            safety += pc._safety_active > 0
+            safety_steps += pc._safety_active > 0
             guarded += bool(pc.body_readings) and pc._safety_active == 0
             ta, tb = pc.telemetry_values(), fc.telemetry_values()
             if (ta[3] is None) != (tb[3] is None):
                 nan_same = False
             elif ta[3] is not None:
                 worst_tele = max(worst_tele, float(np.max(np.abs(np.asarray(ta[3]) - tb[3]))), abs(ta[4] - tb[4]))
-    return {"replay_rel": worst, "tele": worst_tele, "nan_same": nan_same, "safety_steps": safety,
+    return {"replay_rel": worst, "tele": worst_tele, "nan_same": nan_same, "safety_steps": safety_steps,
             "far_field_steps": guarded}
 
 
-def _compare(sc, kind: str, plant_fmu, nav, replay: bool = True) -> dict:
-    o = _python(sc, kind, plant_fmu)
+def _compare(sc, kind: str, plant_fmu, nav, replay: bool = True, safety: bool = True) -> dict:
+    o = _python(sc, kind, plant_fmu, safety=safety)
     r = o.result
     span = np.asarray(r.plant.q_max) - np.asarray(r.plant.q_min)
-    p = run_pair(plant_fmu, nav, _params(sc, kind, r.plant), sc.q_start, float(sc.duration))
+    p = run_pair(plant_fmu, nav, _params(sc, kind, r.plant, safety=safety), sc.q_start, float(sc.duration))
     c = _deviation(r.rec.x_tip, r.rec.q_cmd, p.x_tip, p.q_cmd, span)
-    c.update(same_len=len(r.rec.t) == len(p.t), goals=r.goals_reached_at == p.goals_reached_at,
+    c.update(plant=r.plant, same_len=len(r.rec.t) == len(p.t), goals=r.goals_reached_at == p.goals_reached_at,
              done=r.done == p.done)
     c.update(_switch(r.rec, p, span))
     c["within"] = c["dx"] <= TOL and c["dq_rel"] <= TOL and c["same_len"] and c["goals"] and c["done"]
     if replay or not c["within"]:
-        c.update(_replay(sc, kind, o, nav))
+        c.update(_replay(sc, kind, o, nav, safety=safety))
     if not c["within"]:
-        o2 = _python(sc, kind, plant_fmu, reorder=True).result
+        o2 = _python(sc, kind, plant_fmu, reorder=True, safety=safety).result
         c["python_reordered"] = _deviation(r.rec.x_tip, r.rec.q_cmd, o2.rec.x_tip, o2.rec.q_cmd, span)
     return c
 
@@ -360,25 +368,19 @@ def test_bad_mode_codes_are_refused_at_set_time(fmi, nav_paths):
 
 
 def test_safety_off_matches_the_python_ablation(fmu_paths, nav_paths):
-    """safety = 0 is Controller(safety=False): the far field only."""
+    """safety = 0 is Controller(safety=False): the far field only, under the same agreement rule as
+    every other run here (within ``TOL``, or amplified floating-point order), and unlike safety on."""
     from softarm_fmu.evaluation.environments import generate
 
     sc = generate(SAFETY_SEED, "body").scenario
-    plant = fmu_paths[2]
-
-    def make(p):
-        return Controller(Gains(), PlantInfo.from_values(p), sc.goals, Sensor(sc.obstacles, Gains().r_l),
-                          kind="mfi", avoidance="body", safety=False)
-
-    o = execute(sc, "mfi", fmu=plant, make_controller=make)
-    r = o.result
-    p = run_pair(plant, nav_paths[2], _params(sc, "mfi", r.plant, safety=False), sc.q_start, float(sc.duration))
-    on = run_pair(plant, nav_paths[2], _params(sc, "mfi", r.plant), sc.q_start, float(sc.duration))
-    span = np.asarray(r.plant.q_max) - np.asarray(r.plant.q_min)
-    c = _deviation(r.rec.x_tip, r.rec.q_cmd, p.x_tip, p.q_cmd, span)
-    print(f"seed {SAFETY_SEED} safety off: max |dx_tip| = {c['dx']:.2e} m, |dq_cmd| {c['dq_rel']:.1e} of range")
-    assert c["dx"] <= TOL and c["dq_rel"] <= TOL and r.goals_reached_at == p.goals_reached_at
-    assert not np.array_equal(on.q_cmd[: min(len(on.t), len(p.t))], p.q_cmd[: min(len(on.t), len(p.t))])
+    c = _compare(sc, "mfi", fmu_paths[2], nav_paths[2], safety=False)
+    print(_line(f"seed {SAFETY_SEED} safety off", c))
+    _assert_agrees(c, f"seed {SAFETY_SEED} safety off")
+    assert c["goals"] and c["done"], c
+    off, on = (run_pair(fmu_paths[2], nav_paths[2], _params(sc, "mfi", c["plant"], safety=s), sc.q_start,
+                        float(sc.duration)) for s in (False, True))
+    n = min(len(on.t), len(off.t))
+    assert not np.array_equal(on.q_cmd[:n], off.q_cmd[:n])
 
 
 def test_body_mode_needs_the_plant_outputs(nav_paths):
