@@ -87,8 +87,16 @@ def engine_rows(scenario: str, workdir: Path, avoidance: str = "tip") -> list[di
     return rows
 
 
+#: Deviations below this are rounding, amplified by the loop [m]; their digits depend on the machine
+#: (BLAS kernels and libm code paths chosen by the CPU), so the table prints the bound, not the digits.
+ROUNDING_M = 1e-9
+
+
 def _fmt_dev(x: float) -> str:
-    return "0" if x == 0.0 else f"{x:.1e}"
+    """``0`` (bit for bit), ``< 1e-09`` (rounding, :data:`ROUNDING_M`) or the deviation itself."""
+    if x == 0.0:
+        return "0"
+    return f"< {ROUNDING_M:.0e}" if x < ROUNDING_M else f"{x:.1e}"
 
 
 def engines_table(scenarios: Sequence[str] = SCENARIOS, modes: Sequence[str] = MODES) -> str:
@@ -105,8 +113,9 @@ def engines_table(scenarios: Sequence[str] = SCENARIOS, modes: Sequence[str] = M
                     lines.append(f"| {mode} | {scn} | {r['engine']} | {r['algorithm']} | {g} | "
                                  f"{'yes' if r['same'] else 'no'} | {_fmt_dev(r['dev'])} |")
                     if "vs_libcosim" in r:
-                        notes.append(f"{mode}, {scn}: libcosim vs the system master's Jacobi run: max |Δx_tip| = "
-                                     f"{_fmt_dev(r['vs_libcosim'])} m")
+                        d = _fmt_dev(r["vs_libcosim"])
+                        notes.append(f"{mode}, {scn}: libcosim vs the system master's Jacobi run: max |Δx_tip| "
+                                     f"{d if d.startswith('<') else '= ' + d} m")
     return "\n".join(lines) + "\n\n" + "\n".join(f"* {n}" for n in notes) + "\n"
 
 
