@@ -56,6 +56,16 @@ def _f(x: float) -> float | None:
     return x if math.isfinite(x) else (None if math.isnan(x) else (1e308 if x > 0 else -1e308))
 
 
+def _shown_path(path: str | Path) -> str:
+    """``path`` relative to the working directory when it lies inside it (a report written in a
+    checkout names the checkout's FMU, not the machine's folders), else as given."""
+    p = Path(path)
+    try:
+        return p.resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return str(p)
+
+
 def _clean(obj: Any) -> Any:
     """JSON-safe: numpy to Python, inf to 1e308 (JSON has no inf), NaN to None."""
     if isinstance(obj, dict):
@@ -454,7 +464,7 @@ def run_analysis(fmu: str | Path | FMUFile, gains: Gains, plant_params: Mapping[
         maps[0].marks["fastest within the criteria"] = tuple(best["gains"])
 
     data = {
-        "fmu": str(f.path), "fmi_version": f.fmi_version, "dt": dt, "tau": P.tau.tolist(),
+        "fmu": _shown_path(f.path), "fmi_version": f.fmi_version, "dt": dt, "tau": P.tau.tolist(),
         "plant_params": {k: (np.asarray(v).tolist()) for k, v in params.items()},
         "operating_point": {"q": op.q.tolist(), "x_tip": op.x_tip.tolist(), "goal": op.goal.tolist(),
                             "kappa": op.kappa, "note": op.note},
