@@ -67,6 +67,25 @@ def test_clusters_listen_on_loopback_only(thread_client, process_cluster) -> Non
         assert all(ips <= {"127.0.0.1"} for ips in client.run(listening).values())
 
 
+def _worker_settings() -> dict:
+    import dask
+
+    return {"MALLOC_TRIM_THRESHOLD_": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+            "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
+            "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+            "profile": dask.config.get("distributed.worker.profile.enabled")}
+
+
+def test_the_local_cluster_of_dask_option_spawns_quiet_workers() -> None:
+    """``--dask``'s LocalCluster: no statistical profiler, no eager heap trimming, one BLAS thread."""
+    from softarm_fmu.studies.dask_runner import _local_cluster
+
+    with _local_cluster(DaskOptions(workers=1)) as cluster, distributed.Client(cluster) as client:
+        (got,) = client.run(_worker_settings).values()
+    assert got == {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                   "profile": False}
+
+
 def test_fmu_is_shipped_as_bytes_once_per_worker(fmu_paths, process_cluster) -> None:
     from softarm_fmu.studies.dask_runner import worker_fmu_files
 

@@ -102,9 +102,17 @@ def chunk_size(n_runs: int, n_threads: int) -> int:
 #: statistical profiler (it samples every thread's stack every 10 ms, taking the GIL from the
 #: runs, which are pure Python between the FMI calls) and a slower event-loop tick and system
 #: monitor.  Measured, one worker, fig7 tip: 10.8k closed-loop steps/s with Dask's defaults,
-#: 15.7k with these, 17.1k in the client's process.
+#: 15.7k with these, 17.1k in the client's process.  The worker processes are also spawned without
+#: Dask's ``MALLOC_TRIM_THRESHOLD_=65536`` (the thread counts of OpenMP, MKL and OpenBLAS stay at 1):
+#: with it glibc hands freed memory back to the system at once and faults it in again on the next
+#: array.  Measured: 180 paper/tip runs in a thread took 72,348 minor page faults with it and 2,426
+#: without; a 150-seed paper/tip bench on 2 workers 49,000 to 62,000 per worker with it and 19,700
+#: without.  That is about 1 % of a worker's time, below this machine's noise, and it costs a
+#: worker that lives for one study no memory that matters.
 LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
-                       "distributed.admin.system-monitor.interval": "5s"}
+                       "distributed.admin.system-monitor.interval": "5s",
+                       "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1,
+                                                               "OPENBLAS_NUM_THREADS": 1}}
 
 #: The scheduler's HTTP server (health, metrics; no dashboard) on a free loopback port.
 LOOPBACK_HTTP = {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
