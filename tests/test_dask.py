@@ -76,12 +76,19 @@ def _worker_settings() -> dict:
             "profile": dask.config.get("distributed.worker.profile.enabled")}
 
 
-def test_the_local_cluster_of_dask_option_spawns_quiet_workers() -> None:
-    """``--dask``'s LocalCluster: no statistical profiler, no eager heap trimming, one BLAS thread."""
+def test_the_local_cluster_of_dask_option_spawns_quiet_workers(monkeypatch) -> None:
+    """``--dask``'s LocalCluster: no statistical profiler, no eager heap trimming, one BLAS thread;
+    and this process's environment as it was (Dask's nannies write their variables into it)."""
     from softarm_fmu.studies.dask_runner import _local_cluster
 
+    # (an earlier cluster with Dask's defaults in this test session left its value here)
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    before = dict(os.environ)
     with _local_cluster(DaskOptions(workers=1)) as cluster, distributed.Client(cluster) as client:
         (got,) = client.run(_worker_settings).values()
+        assert dict(os.environ) == before
     assert got == {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                    "profile": False}
 

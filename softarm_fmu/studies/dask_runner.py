@@ -108,11 +108,17 @@ def chunk_size(n_runs: int, n_threads: int) -> int:
 #: array.  Measured: 180 paper/tip runs in a thread took 72,348 minor page faults with it and 2,426
 #: without; a 150-seed paper/tip bench on 2 workers 49,000 to 62,000 per worker with it and 19,700
 #: without.  That is about 1 % of a worker's time, below this machine's noise, and it costs a
-#: worker that lives for one study no memory that matters.
+#: worker that lives for one study no memory that matters.  A value already in the environment
+#: (the user's) is passed on as it is.
 LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
                        "distributed.admin.system-monitor.interval": "5s",
                        "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1,
                                                                "OPENBLAS_NUM_THREADS": 1}}
+
+#: Variables a Dask nanny may put into the environment of the process that starts it: Dask's own
+#: pre-spawn defaults and the hash seed it sets for its workers.
+_DASK_PRE_SPAWN = ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                   "PYTHONHASHSEED")
 
 #: The scheduler's HTTP server (health, metrics; no dashboard) on a free loopback port.
 LOOPBACK_HTTP = {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
@@ -124,11 +130,23 @@ def _local_cluster(opts: DaskOptions) -> Any:
     import dask
     from distributed import LocalCluster
 
-    with dask.config.set({"distributed.scheduler.allowed-failures": int(opts.allowed_failures),
-                          **LOCAL_WORKER_CONFIG}):
-        return LocalCluster(n_workers=int(opts.workers), threads_per_worker=1, processes=True,
-                            host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL,
-                            scheduler_kwargs=LOOPBACK_HTTP)
+    # Dask's nannies write their pre-spawn variables into this process's os.environ and leave them
+    # there, so every process started from here afterwards (a pool, the next cluster) would inherit
+    # them: put back what was there before.
+    keys = {*LOCAL_WORKER_CONFIG["distributed.nanny.pre-spawn-environ"], *_DASK_PRE_SPAWN}
+    saved = {k: os.environ.get(k) for k in keys}
+    try:
+        with dask.config.set({"distributed.scheduler.allowed-failures": int(opts.allowed_failures),
+                              **LOCAL_WORKER_CONFIG}):
+            return LocalCluster(n_workers=int(opts.workers), threads_per_worker=1, processes=True,
+                                host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL,
+                                scheduler_kwargs=LOOPBACK_HTTP)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], init: InitFn | None,
