@@ -84,7 +84,6 @@ def test_the_local_cluster_of_dask_option_spawns_quiet_workers(monkeypatch) -> N
     # (an earlier cluster with Dask's defaults in this test session left its value here)
     monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
-    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
     before = dict(os.environ)
     with _local_cluster(DaskOptions(workers=1)) as cluster, distributed.Client(cluster) as client:
         (got,) = client.run(_worker_settings).values()

@@ -168,7 +168,7 @@ def _compare(sc, kind: str, plant_fmu, nav, replay: bool = True, safety: bool = 
     span = np.asarray(r.plant.q_max) - np.asarray(r.plant.q_min)
     p = run_pair(plant_fmu, nav, _params(sc, kind, r.plant, safety=safety), sc.q_start, float(sc.duration))
     c = _deviation(r.rec.x_tip, r.rec.q_cmd, p.x_tip, p.q_cmd, span)
-    c.update(plant=r.plant, same_len=len(r.rec.t) == len(p.t), goals=r.goals_reached_at == p.goals_reached_at,
+    c.update(plant=r.plant, pair=p, same_len=len(r.rec.t) == len(p.t), goals=r.goals_reached_at == p.goals_reached_at,
              done=r.done == p.done)
     c.update(_switch(r.rec, p, span))
     c["within"] = c["dx"] <= TOL and c["dq_rel"] <= TOL and c["same_len"] and c["goals"] and c["done"]
@@ -377,8 +377,8 @@ def test_safety_off_matches_the_python_ablation(fmu_paths, nav_paths):
     print(_line(f"seed {SAFETY_SEED} safety off", c))
     _assert_agrees(c, f"seed {SAFETY_SEED} safety off")
     assert c["goals"] and c["done"], c
-    off, on = (run_pair(fmu_paths[2], nav_paths[2], _params(sc, "mfi", c["plant"], safety=s), sc.q_start,
-                        float(sc.duration)) for s in (False, True))
+    off = c["pair"]
+    on = run_pair(fmu_paths[2], nav_paths[2], _params(sc, "mfi", c["plant"]), sc.q_start, float(sc.duration))
     n = min(len(on.t), len(off.t))
     assert not np.array_equal(on.q_cmd[:n], off.q_cmd[:n])
 

@@ -115,11 +115,6 @@ LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed
                        "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1,
                                                                "OPENBLAS_NUM_THREADS": 1}}
 
-#: Variables a Dask nanny may put into the environment of the process that starts it: Dask's own
-#: pre-spawn defaults and the hash seed it sets for its workers.
-_DASK_PRE_SPAWN = ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS",
-                   "PYTHONHASHSEED")
-
 #: The scheduler's HTTP server (health, metrics; no dashboard) on a free loopback port.
 LOOPBACK_HTTP = {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
 
@@ -133,7 +128,9 @@ def _local_cluster(opts: DaskOptions) -> Any:
     # Dask's nannies write their pre-spawn variables into this process's os.environ and leave them
     # there, so every process started from here afterwards (a pool, the next cluster) would inherit
     # them: put back what was there before.
-    keys = {*LOCAL_WORKER_CONFIG["distributed.nanny.pre-spawn-environ"], *_DASK_PRE_SPAWN}
+    # (the keys: ours, those of Dask's configuration as it stands, and the hash seed a nanny sets)
+    keys = {*LOCAL_WORKER_CONFIG["distributed.nanny.pre-spawn-environ"],
+            *(dask.config.get("distributed.nanny.pre-spawn-environ", default=None) or {}), "PYTHONHASHSEED"}
     saved = {k: os.environ.get(k) for k in keys}
     try:
         with dask.config.set({"distributed.scheduler.allowed-failures": int(opts.allowed_failures),
