@@ -109,15 +109,18 @@ def resolve(J: Sequence[Sequence[float]], s2: Sequence[float], xdot: Sequence[fl
     w1 = xdot[1] - lam * (J1[0] * z[0] + J1[1] * z[1] + J1[2] * z[2] + J1[3] * z[3] + J1[4] * z[4] + J1[5] * z[5])
     w2 = xdot[2] - lam * (J2[0] * z[0] + J2[1] * z[1] + J2[2] * z[2] + J2[3] * z[3] + J2[4] * z[4] + J2[5] * z[5])
     # B = J S^2 (3x6), M = B J^T (3x3 symmetric)
-    B0 = [J0[j] * s2[j] for j in range(6)]
-    B1 = [J1[j] * s2[j] for j in range(6)]
-    B2 = [J2[j] * s2[j] for j in range(6)]
-    m00 = sum(B0[j] * J0[j] for j in range(6))
-    m01 = sum(B0[j] * J1[j] for j in range(6))
-    m02 = sum(B0[j] * J2[j] for j in range(6))
-    m11 = sum(B1[j] * J1[j] for j in range(6))
-    m12 = sum(B1[j] * J2[j] for j in range(6))
-    m22 = sum(B2[j] * J2[j] for j in range(6))
+    # written out term by term: the same left-to-right sums as sum() of Python <= 3.11 (3.12's sum
+    # of floats is compensated, which would change the last bits) and without its generator
+    s0, s1, s2_, s3, s4, s5 = s2
+    B0 = [J0[0] * s0, J0[1] * s1, J0[2] * s2_, J0[3] * s3, J0[4] * s4, J0[5] * s5]
+    B1 = [J1[0] * s0, J1[1] * s1, J1[2] * s2_, J1[3] * s3, J1[4] * s4, J1[5] * s5]
+    B2 = [J2[0] * s0, J2[1] * s1, J2[2] * s2_, J2[3] * s3, J2[4] * s4, J2[5] * s5]
+    m00 = B0[0] * J0[0] + B0[1] * J0[1] + B0[2] * J0[2] + B0[3] * J0[3] + B0[4] * J0[4] + B0[5] * J0[5]
+    m01 = B0[0] * J1[0] + B0[1] * J1[1] + B0[2] * J1[2] + B0[3] * J1[3] + B0[4] * J1[4] + B0[5] * J1[5]
+    m02 = B0[0] * J2[0] + B0[1] * J2[1] + B0[2] * J2[2] + B0[3] * J2[3] + B0[4] * J2[4] + B0[5] * J2[5]
+    m11 = B1[0] * J1[0] + B1[1] * J1[1] + B1[2] * J1[2] + B1[3] * J1[3] + B1[4] * J1[4] + B1[5] * J1[5]
+    m12 = B1[0] * J2[0] + B1[1] * J2[1] + B1[2] * J2[2] + B1[3] * J2[3] + B1[4] * J2[4] + B1[5] * J2[5]
+    m22 = B2[0] * J2[0] + B2[1] * J2[1] + B2[2] * J2[2] + B2[3] * J2[3] + B2[4] * J2[4] + B2[5] * J2[5]
     c00 = m11 * m22 - m12 * m12
     c01 = m02 * m12 - m01 * m22
     c02 = m01 * m12 - m02 * m11
