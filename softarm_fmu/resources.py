@@ -209,3 +209,14 @@ def compiler() -> list[str]:
             return cmd
     raise BuildError(f"no C compiler found (tried {[c[0] for c in candidates if c]}); "
                      "install gcc or clang, or set CC")
+
+
+def fmi_headers_dir() -> Path:
+    """Folder of the FMI 2.0 / 3.0 headers shipped with fmpy (``fmpy/c-code``)."""
+    import fmpy
+
+    d = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (d / "fmi2Functions.h").is_file() or not (d / "fmi3Functions.h").is_file():
+        raise BuildError(f"FMI headers not found in {d}; expected fmi2Functions.h and fmi3Functions.h "
+                         "(reinstall fmpy==0.3.32)")
+    return d

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from softarm_fmu.errors import BuildError, ParameterError
+from softarm_fmu import kernel_build
 from softarm_fmu.world import tube_kernel
 from softarm_fmu.world.clearance import tube_closest
 from softarm_fmu.world.obstacles import Box, Obstacle, Rectangle, Sphere
@@ -151,9 +152,9 @@ def test_without_a_compiler_numpy_computes_and_says_why(monkeypatch: pytest.Monk
 
 def test_the_library_is_built_once_per_source(tmp_path) -> None:
     (tmp_path / "tube_closest-0123456789abcdef.so").write_bytes(b"a build of another source")
-    first = tube_kernel._build(tube_kernel.source_path(), tmp_path)
+    first = kernel_build.build(tube_kernel.NAME, out_dir=tmp_path)
     stamp = first.stat().st_mtime_ns
-    assert tube_kernel._build(tube_kernel.source_path(), tmp_path) == first
+    assert kernel_build.build(tube_kernel.NAME, out_dir=tmp_path) == first
     assert first.stat().st_mtime_ns == stamp
     assert [p.name for p in tmp_path.iterdir()] == [first.name]  # no temporary file, no older build left
 

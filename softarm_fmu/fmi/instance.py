@@ -26,6 +26,7 @@ from .transfer import Float64Reader, Float64Writer
 
 if TYPE_CHECKING:  # pragma: no cover
     from .description import FMUFile, VarRef
+    from .exchange import Exchange
 
 __all__ = ["FMUInstance", "FMU2Instance", "FMU3Instance", "instantiate"]
 
@@ -98,6 +99,17 @@ class FMUInstance:
     def do_step(self, t: float, h: float) -> None:
         """One communication step from ``t`` of length ``h``; an error status raises :class:`FMUError`."""
         raise NotImplementedError  # pragma: no cover
+
+    def step_error(self, t: float, h: float, status: int, terminate: bool) -> FMUError:
+        """The error :meth:`do_step` raises for ``status`` (FMI 3.0: or ``terminateSimulation``)."""
+        raise NotImplementedError  # pragma: no cover
+
+    def exchange(self, writer: Float64Writer, reader: Float64Reader) -> "Exchange":
+        """One communication step in one call: ``writer.write()``, :meth:`do_step`, ``reader.read()``
+        (:class:`~softarm_fmu.fmi.exchange.Exchange`, compiled where a C compiler is available)."""
+        from .exchange import Exchange
+
+        return Exchange(self, writer, reader)
 
     def _transfer_call(self, fn: Any, t: "ctypes.Array[ctypes.c_uint32]", nvr: int,
                        buf: "ctypes.Array[ctypes.c_double]", nval: int) -> int:  # pragma: no cover
@@ -241,7 +253,11 @@ class FMU2Instance(FMUInstance):
         """``fmi2DoStep``; a status worse than Warning raises :class:`FMUError`."""
         st = self._step(self.component, t, h, 1)
         if st >= ERROR_STATUS:
-            raise self._error(f"fmi2DoStep(t={t:.6g}, h={h:.6g})", st)
+            raise self.step_error(t, h, st, False)
+
+    def step_error(self, t: float, h: float, status: int, terminate: bool) -> FMUError:
+        """The :class:`FMUError` of ``fmi2DoStep(t, h)`` returning ``status``."""
+        return self._error(f"fmi2DoStep(t={t:.6g}, h={h:.6g})", status)
 
 
 class FMU3Instance(FMUInstance):
@@ -289,10 +305,15 @@ class FMU3Instance(FMUInstance):
     def do_step(self, t: float, h: float) -> None:
         """``fmi3DoStep``; an error status, or the FMU asking to terminate, raises :class:`FMUError`."""
         st = self._step(self.component, t, h, True, *self._step_refs)
-        if st >= ERROR_STATUS:
-            raise self._error(f"fmi3DoStep(t={t:.6g}, h={h:.6g})", st)
-        if self._term.value:
-            raise self._error(f"fmi3DoStep(t={t:.6g}) asked to terminate", st)
+        if st >= ERROR_STATUS or self._term.value:
+            raise self.step_error(t, h, st, bool(self._term.value))
+
+    def step_error(self, t: float, h: float, status: int, terminate: bool) -> FMUError:
+        """The :class:`FMUError` of ``fmi3DoStep(t, h)`` returning ``status`` (an error status, or
+        ``terminateSimulation`` set: ``terminate``)."""
+        if status >= ERROR_STATUS:
+            return self._error(f"fmi3DoStep(t={t:.6g}, h={h:.6g})", status)
+        return self._error(f"fmi3DoStep(t={t:.6g}) asked to terminate", status)
 
 
 def instantiate(fmu: "FMUFile", instance_name: str = "instance", logging_on: bool = False) -> FMUInstance:

@@ -14,6 +14,7 @@ import numpy as np
 from .names import ERROR_STATUS
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..errors import FMUError
     from .description import VarRef
     from .instance import FMUInstance
 
@@ -46,10 +47,13 @@ class _Transfer:
         return self._views[name]
 
     def _call(self, fn: object, fname: str) -> None:
-        inst = self.inst
-        st = inst._transfer_call(fn, self._vrs, self._nvr, self._buf, self._nval)
+        st = self.inst._transfer_call(fn, self._vrs, self._nvr, self._buf, self._nval)
         if st >= ERROR_STATUS:
-            raise inst._error(f"{fname}({[r.name for r in self.refs]})", st)
+            raise self.error(fname, st)
+
+    def error(self, fname: str, status: int) -> "FMUError":
+        """The :class:`~softarm_fmu.errors.FMUError` of this transfer's call ``fname`` returning ``status``."""
+        return self.inst._error(f"{fname}({[r.name for r in self.refs]})", status)
 
 
 class Float64Reader(_Transfer):

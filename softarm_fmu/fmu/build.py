@@ -58,7 +58,7 @@ from . import binformat, codegen, model_description as md
 from .. import variables
 from ..errors import BuildError
 from ..outdir import check_out_dir
-from ..resources import compiler, default_build_dir, fmu_src_dir, package_data_dir
+from ..resources import compiler, default_build_dir, fmi_headers_dir, fmu_src_dir, package_data_dir
 
 #: Compiler flags (besides include directories, definitions, sources, output and ``-lm``).
 CFLAGS: tuple[str, ...] = (
@@ -150,17 +150,6 @@ def library_suffix() -> str:
     import fmpy
 
     return fmpy.sharedLibraryExtension
-
-
-def fmi_headers_dir() -> Path:
-    """Folder of the FMI 2.0 / 3.0 headers shipped with fmpy (``fmpy/c-code``)."""
-    import fmpy
-
-    d = Path(fmpy.__file__).resolve().parent / "c-code"
-    if not (d / "fmi2Functions.h").is_file() or not (d / "fmi3Functions.h").is_file():
-        raise BuildError(f"FMI headers not found in {d}; expected fmi2Functions.h and fmi3Functions.h "
-                         "(reinstall fmpy==0.3.32)")
-    return d
 
 
 def parse_platforms(platforms: str | Sequence[str] | None) -> tuple[str, ...]:

@@ -407,20 +407,25 @@ def _nonfinite_setpoint(u: np.ndarray, t: float) -> ParameterError:
 
 def _loop(inst: FMUInstance, ctrl: Any, names: Sequence[str], rec: Recording, result: CosimResult,
           n_steps: int, dt: float, stop_when_done: bool, hold_s: float, bar: Any) -> None:
-    """The hot loop (kept free of per-step allocation beyond the controller's own)."""
+    """The hot loop (kept free of per-step allocation beyond the controller's own).
+
+    Per step the set-point is written, the FMU stepped and its outputs read in one call
+    (:meth:`FMUInstance.exchange <softarm_fmu.fmi.instance.FMUInstance.exchange>`): the next
+    sample copies the values that call read.
+    """
     rd = inst.reader(names)
     wr = inst.writer([INPUT])
+    exchange = inst.exchange(wr, rd).step
     pairs = [(rec.channels[n], rd[n]) for n in names]
     args = [rec.channels[n] for n in ctrl.inputs]
     u_v = wr[INPUT]
     T, QC = rec.t, rec.channels[INPUT]
     tele = [rec.channels[n] for n in ctrl.telemetry]
     tele_values = ctrl.telemetry_values
-    read, write, do_step, step = rd.read, wr.write, inst.do_step, ctrl.step
-    isfinite = np.isfinite
+    step = ctrl.step
+    isfinite, all_finite = math.isfinite, np.isfinite
 
     def sample(k: int, t: float) -> None:
-        read()
         T[k] = t
         for buf, view in pairs:
             buf[k] = view
@@ -434,14 +439,16 @@ def _loop(inst: FMUInstance, ctrl: Any, names: Sequence[str], rec: Recording, re
     def advance(k: int, t: float) -> None:
         u = step(*[a[k] for a in args])
         QC[k] = u
-        if not isfinite(QC[k]).all():
+        u_v[:] = u
+        # a finite sum means finite values (NaN and infinities propagate); an overflowing sum
+        # of finite values is told apart by the element-wise test
+        if not isfinite(sum(u_v.tolist())) and not all_finite(u_v).all():
             raise _nonfinite_setpoint(QC[k], t)
-        u_v[:] = QC[k]
         if tele:
             record_telemetry(k)
-        write()
-        do_step(t, dt)
+        exchange(t, dt)
 
+    rd.read()
     sample(0, 0.0)
     ctrl.reset(rec.q[0].copy(), rec.x_tip[0].copy())
     run_steps(n_steps, dt, sample, advance, record_telemetry if tele else None, result, bar,

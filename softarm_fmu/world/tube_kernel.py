@@ -8,11 +8,10 @@ It differs in order only: it refines the configurations in increasing order of t
 lower bound and stops where no bound can reach the smallest value found, which numpy's
 whole-array passes cannot; on the bench's recordings that is about 4 times faster (2.2 -> 0.5 ms a run).
 
-The shared library is compiled on first use with the project's C compiler
-(:func:`softarm_fmu.resources.compiler`, ``-O2 -ffp-contract=off``: no fused multiply-add,
-so the rounding is numpy's) into ``kernels/`` of the build folder
-(:func:`softarm_fmu.resources.default_build_dir`), named by the digest of its source and
-command, and loaded with :mod:`ctypes`.  Where that cannot be done (no compiler, a read-only
+The shared library is compiled on first use by :func:`softarm_fmu.kernel_build.build`
+(``-O2 -ffp-contract=off``: no fused multiply-add, so the rounding is numpy's) into
+``kernels/`` of the build folder, named by the digest of its source and command, and loaded
+with :mod:`ctypes`.  Where that cannot be done (no compiler, a read-only
 folder), :func:`library` returns ``None`` and :func:`status` says why: ``tube_closest`` then
 computes the same values with numpy.
 """
@@ -20,24 +19,18 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
-import os
-import shlex
-import subprocess
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..errors import BuildError
-from ..resources import compiler, default_build_dir, fmu_src_root
+from ..kernel_build import build, kernel_source
 
-__all__ = ["FLAGS", "KIND_BOX", "KIND_RECT", "PAR", "closest", "library", "source_path", "status"]
+__all__ = ["KIND_BOX", "KIND_RECT", "NAME", "PAR", "closest", "library", "source_path", "status"]
 
-#: Compiler flags of the kernel (besides the source, ``-o`` and ``-lm``).
-FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared",
-                          "-ffp-contract=off")
+#: The kernel's name: ``fmu_src/kernels/tube_closest.c`` (built by :func:`softarm_fmu.kernel_build.build`).
+NAME = "tube_closest"
 #: Obstacle kinds and doubles per obstacle of ``softarm_tube_closest`` (``TC_RECT``, ``TC_BOX``, ``TC_PAR``).
 KIND_RECT, KIND_BOX, PAR = 1, 2, 14
 
@@ -50,43 +43,14 @@ _status: dict[str, str] = {}
 
 def source_path() -> Path:
     """``fmu_src/kernels/tube_closest.c`` of the checkout or the installed package data."""
-    return fmu_src_root() / "kernels" / "tube_closest.c"
-
-
-def _build(src: Path, out_dir: Path) -> Path:
-    cc = compiler()
-    text = src.read_bytes()
-    digest = hashlib.sha256(text + shlex.join([*cc, *FLAGS]).encode()).hexdigest()[:16]
-    lib = out_dir / f"tube_closest-{digest}.so"
-    if lib.is_file():
-        return lib
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tube_closest-", suffix=".so", dir=out_dir)
-    os.close(fd)
-    cmd = [*cc, *FLAGS, str(src), "-o", tmp, "-lm"]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, errors="replace")
-        if proc.returncode != 0:
-            raise BuildError(f"compiling the tube kernel failed (exit {proc.returncode}):\n"
-                             f"$ {shlex.join(cmd)}\n{proc.stdout}{proc.stderr}".rstrip())
-        os.replace(tmp, lib)  # atomic: processes building at once each rename a whole library
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    for old in out_dir.glob("tube_closest-*.so"):  # builds of other sources (a process using one keeps its copy)
-        if old != lib:
-            try:
-                old.unlink()
-            except OSError:
-                pass
-    return lib
+    return kernel_source(NAME)
 
 
 @functools.lru_cache(maxsize=1)
 def library() -> Any:
     """The loaded kernel (built if needed), or ``None`` if it cannot be had here (see :func:`status`)."""
     try:
-        path = _build(source_path(), default_build_dir() / "kernels")
+        path = build(NAME)
         lib = ctypes.CDLL(str(path))
         fn = lib.softarm_tube_closest
     except (BuildError, OSError, AttributeError) as exc:
