@@ -14,7 +14,7 @@ import pytest
 import softarm_fmu
 
 PKG = Path(softarm_fmu.__file__).resolve().parent
-BOTTOM = {"errors", "resources", "variables", "telemetry", "outdir", "__version__"}
+BOTTOM = {"errors", "resources", "kernel_build", "variables", "telemetry", "outdir", "__version__"}
 #: layer -> the layers it may import (the bottom layer is always allowed)
 ALLOWED: dict[str, set[str]] = {
     "bottom": set(),

@@ -19,7 +19,7 @@ import ctypes
 import functools
 from typing import TYPE_CHECKING, Any
 
-from ..errors import BuildError
+from ..errors import BuildError, ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .instance import FMUInstance
@@ -99,7 +99,8 @@ class Exchange:
     def __init__(self, inst: "FMUInstance", writer: "Float64Writer", reader: "Float64Reader",
                  kernel: bool = True) -> None:
         if writer.inst is not inst or reader.inst is not inst:
-            raise ValueError("the writer and the reader must belong to the exchange's instance")
+            raise ParameterError(f"the writer and the reader of an exchange must belong to its instance "
+                                 f"{inst.fmu.path.name!r}")
         self.inst, self.writer, self.reader = inst, writer, reader
         fn = library() if kernel else None
         self.compiled = fn is not None

@@ -293,6 +293,7 @@ class NavFMUController:
         outs = NAV_OUTPUTS + (("body_point", "body_s") if self.avoidance == "body" else ())
         self._r = inst.reader(outs)
         self._qc, self._xd, self._ro, self._gt = (self._r[n] for n in NAV_OUTPUTS)
+        self._exchange = inst.exchange(self._w, self._r).step
         if self.avoidance == "body":
             self._bp, self._bs = self._r["body_point"], self._r["body_s"]
         self._gi = typed.getter([f.variable("goal_index")], boolean=False)
@@ -321,13 +322,11 @@ class NavFMUController:
             vals += (phi, length, J_body)
         for view, val in zip(self._views, vals):
             view[...] = val
-        self._w.write()
         try:
-            self.inst.do_step(self._k * self.dt, self.dt)
+            self._exchange(self._k * self.dt, self.dt)  # set the inputs, doStep, read the outputs
         except FMUError as exc:
             raise _start_error(exc, self.avoidance, self._k) from exc
         self._k += 1
-        self._r.read()
         gi = self._gi()[0]
         done, sensed = self._bo()
         if bool(done) != self.done or gi != self._tele[1]:  # a goal was reached
@@ -432,34 +431,32 @@ def run_pair(plant: str | Path | FMUFile, controller: str | Path | FMUFile, nav_
         p_in = p.writer(("q_cmd",))
         get_gi = typed.getter([cf.variable("goal_index")], boolean=False)
         get_done = typed.getter([cf.variable("done")], boolean=True)
+        step_c = c.exchange(c_in, c_out).step  # set, doStep, get in one call each
+        step_p = p.exchange(p_in, p_out).step
         hold = int(round(hold_s / dt))
         done_at = -1
         k = 0
+        p_out.read()
         while True:
-            p_out.read()
             t_rec[k] = k * dt
             rec["q"][k], rec["x_tip"][k] = p_out["q"], p_out["x_tip"]
             if k == n:
                 break
             c_in.values[:] = p_out.values
-            c_in.write()
             try:
-                c.do_step(k * dt, dt)
+                step_c(k * dt, dt)
             except FMUError as exc:
                 raise _start_error(exc, mode, k) from exc
-            c_out.read()
             p_in.values[:] = c_out["q_cmd"]
             rec["q_cmd"][k], rec["xdot"][k] = c_out["q_cmd"], c_out["xdot"]
             if body:
                 bpt[k], bs[k] = c_out["body_point"], c_out["body_s"]
             gidx[k] = get_gi()[0]
-            p_in.write()
-            p.do_step(k * dt, dt)
+            step_p(k * dt, dt)  # p_out: the plant's outputs at t_k+1
             k += 1
             if stop_when_done and done_at < 0 and get_done()[0]:
                 done_at = k - 1
             if done_at >= 0 and k - 1 - done_at >= hold:
-                p_out.read()
                 t_rec[k] = k * dt
                 rec["q"][k], rec["x_tip"][k] = p_out["q"], p_out["x_tip"]
                 break
