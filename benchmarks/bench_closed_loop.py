@@ -9,9 +9,10 @@ What it measures, each repeated ``--repeat`` times in this one process pinned to
 one CPU (``os.sched_setaffinity``, where available):
 
 1. **closed loop** — :func:`softarm_fmu.sim.run.execute`: FMU instantiation,
-   initialisation, the loop (read ``q``, ``x_tip``, ``J``, ``kappa``, ``length``,
-   ``body`` in one FMI call; ``Controller.step``; write ``q_cmd``; ``doStep``;
-   record) and termination.  ``steps / wall_time_s``, where ``wall_time_s`` runs
+   initialisation, the loop (``Controller.step`` on the outputs read; write ``q_cmd``,
+   ``doStep`` and read ``q``, ``x_tip``, ``J``, ``kappa``, ``length``, ``body`` in one
+   call, :mod:`softarm_fmu.fmi.exchange`, whose kernel status is printed; record) and
+   termination.  ``steps / wall_time_s``, where ``wall_time_s`` runs
    from instantiation to termination (metrics and pictures are not included).
 2. **FMU and master only** — the same loop with a controller that returns a
    constant set-point: the cost of the FMI calls, the numpy views and the recording.
@@ -95,6 +96,10 @@ def main(argv: list[str] | None = None) -> int:
     if load0 is not None:
         print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} on {os.cpu_count()} CPUs")
     print(f"python {platform.python_version()} on {platform.machine()}, {platform.processor() or platform.system()}")
+    from softarm_fmu.fmi import exchange
+
+    print(f"set/doStep/get per step: {'one call, compiled kernel' if exchange.library() else 'three Python calls'} "
+          f"({exchange.status()})")
 
     rates, outcome = [], None
     for _ in range(args.repeat):

@@ -2,10 +2,12 @@
 
 Owns: reading and extracting FMUs (:mod:`.description`, :mod:`.extract`), variable
 names (:mod:`.names`), parameter assignments (:mod:`.params`), Co-Simulation instances
-(:mod:`.instance`), fast transfers (:mod:`.transfer`), log routing (:mod:`.logging`),
-Model Exchange instances (:mod:`.me`).  Nothing here is specific to the SoftArm model.
+(:mod:`.instance`), fast transfers (:mod:`.transfer`), one communication step in one call
+(:mod:`.exchange`, a compiled kernel), log routing (:mod:`.logging`), Model Exchange
+instances (:mod:`.me`).  Nothing here is specific to the SoftArm model.
 
-May import: :mod:`softarm_fmu.errors` (and FMPy).  Imported by: sim, studies, analysis, fmu.validate.
+May import: the bottom layer (:mod:`softarm_fmu.errors`, :mod:`softarm_fmu.resources`,
+:mod:`softarm_fmu.kernel_build`) and FMPy.  Imported by: sim, studies, analysis, fmu.validate.
 """
 from __future__ import annotations
 
