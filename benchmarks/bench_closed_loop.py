@@ -20,7 +20,11 @@ one CPU (``os.sched_setaffinity``, where available):
    without the FMU.
 4. **engine c** — (1) with the controller FMU SoftArmNav in place of the Python
    controller (``softarm bench --engine c``: :func:`softarm_fmu.studies.bench.nav_factory`
-   under the same master), and whether its recording equals (1)'s; ``--no-engine-c`` skips it.
+   under the same master), and whether its recording equals (1)'s; ``--no-engine-c`` skips it
+   and 5.
+5. **engine c, compiled loop** — (4) with both FMUs stepped from C
+   (:func:`softarm_fmu.sim.pair.compiled_loop`: ``softarm bench --engine c``), the same
+   recording as (4) bit for bit.
 
 ``--avoidance body`` measures whole-body avoidance (docs/body_avoidance.md): the loop
 then also reads ``phi``, ``length`` and ``J_body`` from the plant.  The load average
@@ -138,21 +142,24 @@ def main(argv: list[str] | None = None) -> int:
 
         check_engine("c", (av,))
         nav = load_fmu(args.nav_fmu or build_nav_fmu(fmu.fmi_version))
-        er, same = [], True
-        for _ in range(args.repeat):
-            make, made = nav_factory(nav, (), sc, args.controller, av)
-            try:
-                oc = execute(sc, args.controller, fmu=fmu, avoidance=av, make_controller=make)
-            finally:
-                for c in made:
-                    c.close()
-            er.append(oc.result.steps / oc.result.wall_time_s)
-            same &= bool(np.array_equal(oc.result.rec.x_tip, rec.x_tip, equal_nan=True)
-                          and np.array_equal(oc.result.rec.q_cmd,
-                                             rec.q_cmd, equal_nan=True))
-        print(f"4. engine c (SoftArmNav in the loop): median {statistics.median(er):,.0f} steps/s "
-              f"({statistics.median(er) / statistics.median(rates):.2f} x the Python controller's); "
-              f"recording {'identical to' if same else 'DIFFERENT from'} 1.")
+        from softarm_fmu.sim.pair import compiled_loop
+
+        for label, loop in (("4. engine c (SoftArmNav in the loop, the master's Python loop)", None),
+                            ("5. engine c, both FMUs stepped from C (sim.pair.compiled_loop)", compiled_loop)):
+            er, same = [], True
+            for _ in range(args.repeat):
+                make, made = nav_factory(nav, (), sc, args.controller, av)
+                try:
+                    oc = execute(sc, args.controller, fmu=fmu, avoidance=av, make_controller=make, loop=loop)
+                finally:
+                    for c in made:
+                        c.close()
+                er.append(oc.result.steps / oc.result.wall_time_s)
+                same &= bool(np.array_equal(oc.result.rec.x_tip, rec.x_tip, equal_nan=True)
+                              and np.array_equal(oc.result.rec.q_cmd, rec.q_cmd, equal_nan=True))
+            print(f"{label}: median {statistics.median(er):,.0f} steps/s "
+                  f"({statistics.median(er) / statistics.median(rates):.2f} x the Python controller's); "
+                  f"recording {'identical to' if same else 'DIFFERENT from'} 1.")
     target = 20_000 if (av == "tip" and args.scenario == "fig7") else 5_000
     ok = statistics.median(rates) >= target
     print(f"target >= {target:,} steps/s ({'tip mode, fig7' if target == 20_000 else 'either mode'}): "

@@ -347,50 +347,62 @@ sa_status sa_get_float64(sa_instance *in, const char *fn, unsigned vr, double *v
     return SA_OK;
 }
 
-/* May var be set in the current mode?  el names what is set (an element,
- * or the whole variable for FMI 3.0); detail is appended to the messages of
- * variables that may be set only before exiting Initialization Mode. */
-static sa_status check_access(sa_instance *in, const char *fn, const sa_var *var, const char *el,
+/* The name of element elem of var, or of the whole variable (elem < 0), in buf (64 chars). */
+static const char *what(const sa_var *var, int elem, char *buf)
+{
+    if (elem < 0)
+        return var->name;
+    sa_var_element_name(var, (unsigned)elem, buf, 64);
+    return buf;
+}
+
+/* May var be set in the current mode?  elem is the element set (-1: the whole variable, for
+ * FMI 3.0), named only in a message (formatting it for every value set cost more than the rest
+ * of the check); detail is appended to the messages of variables that may be set only before
+ * exiting Initialization Mode. */
+static sa_status check_access(sa_instance *in, const char *fn, const sa_var *var, int elem,
                               unsigned vr, const char *detail)
 {
     const unsigned before_init = SA_INSTANTIATED | SA_INIT_MODE;
+    char el[64];
     switch (var->causality) {
     case SA_C_INDEPENDENT:
         return sa_fail(in, "%s: the independent variable time cannot be set", fn);
     case SA_C_PARAMETER:
         if (var->variability == SA_V_FIXED && !(in->s.mode & before_init))
             return sa_fail(in, "%s: fixed parameter %s (value reference %u) cannot be set in %s, "
-                           "only before exiting InitializationMode%s", fn, el, vr, sa_mode_name(in->s.mode),
-                           detail);
+                           "only before exiting InitializationMode%s", fn, what(var, elem, el), vr,
+                           sa_mode_name(in->s.mode), detail);
         return SA_OK;
     case SA_C_INPUT:
         if (!(in->s.mode & (before_init | SA_EVENT_MODE | SA_CONT_MODE | SA_STEP_MODE)))
-            return sa_fail(in, "%s: input %s cannot be set in %s", fn, el, sa_mode_name(in->s.mode));
+            return sa_fail(in, "%s: input %s cannot be set in %s", fn, what(var, elem, el), sa_mode_name(in->s.mode));
         return SA_OK;
     case SA_C_OUTPUT:
         if (var->flags & SA_VAR_STATE) {
             if (!(in->s.mode & before_init))
                 return sa_fail(in, "%s: the start value of state %s cannot be set in %s, only before "
-                               "exiting InitializationMode%s%s", fn, el, sa_mode_name(in->s.mode),
+                               "exiting InitializationMode%s%s", fn, what(var, elem, el), sa_mode_name(in->s.mode),
                                in->cfg.type == SA_MODEL_EXCHANGE ? " (use SetContinuousStates)" : "",
                                detail);
             return SA_OK;
         }
-        return sa_fail(in, "%s: %s (value reference %u) is a calculated output and cannot be set", fn, el, vr);
+        return sa_fail(in, "%s: %s (value reference %u) is a calculated output and cannot be set", fn,
+                       what(var, elem, el), vr);
     default:
-        return sa_fail(in, "%s: %s (value reference %u) is calculated and cannot be set", fn, el, vr);
+        return sa_fail(in, "%s: %s (value reference %u) is calculated and cannot be set", fn, what(var, elem, el),
+                       vr);
     }
 }
 
 sa_status sa_check_set_float64(sa_instance *in, const char *fn, unsigned vr, double v)
 {
     unsigned elem;
-    char el[64], msg[512];
+    char msg[512];
     const sa_var *var = float64_var(in, vr, &elem);
     if (!var)
         return sa_fail(in, "%s: unknown Float64 value reference %u", fn, vr);
-    sa_var_element_name(var, elem, el, sizeof el);
-    if (check_access(in, fn, var, el, vr, "") != SA_OK)
+    if (check_access(in, fn, var, (int)elem, vr, "") != SA_OK)
         return SA_ERROR;
     if (sa_check_value(var->name, var->size > 1 ? elem + 1 : 0, v, msg, sizeof msg))
         return sa_fail(in, "%s: %s (value not stored)", fn, msg);
@@ -417,7 +429,7 @@ sa_status sa_check_set_float64_array(sa_instance *in, const char *fn, const sa_v
     } else {
         snprintf(detail, sizeof detail, "; all %u values equal the current ones", var->size);
     }
-    if (check_access(in, fn, var, var->name, var->vr, detail) != SA_OK)
+    if (check_access(in, fn, var, -1, var->vr, detail) != SA_OK)
         return SA_ERROR;
     for (e = 0; e < var->size; ++e)
         if (sa_check_value(var->name, e + 1, values[e], msg, sizeof msg))

@@ -201,13 +201,15 @@ static const cs_var *typed(cs_instance *in, const char *fn, unsigned vr, int typ
 #define MASK_SET (CS_INSTANTIATED | CS_INIT_MODE | CS_STEP_MODE)
 
 /* Whether v may be set now (else logs and returns 0). */
+/* The element's name is formatted only for a message (formatting it for every value set cost
+ * more than the rest of the call). */
 static int settable(cs_instance *in, const char *fn, const cs_var *v, unsigned elem)
 {
     char nm[64];
-    cs_element_name(v, elem, nm, sizeof nm);
     if (v->causality == CS_C_PARAMETER) {
         if (in->mode & (CS_INSTANTIATED | CS_INIT_MODE))
             return 1;
+        cs_element_name(v, elem, nm, sizeof nm);
         cs_fail(in, "%s: fixed parameter %s cannot be set in %s, only before exiting InitializationMode", fn, nm,
                 cs_mode_name(in->mode));
         return 0;
@@ -215,9 +217,11 @@ static int settable(cs_instance *in, const char *fn, const cs_var *v, unsigned e
     if (v->causality == CS_C_INPUT) {
         if (in->mode & (CS_INSTANTIATED | CS_INIT_MODE | CS_STEP_MODE))
             return 1;
+        cs_element_name(v, elem, nm, sizeof nm);
         cs_fail(in, "%s: input %s cannot be set in %s", fn, nm, cs_mode_name(in->mode));
         return 0;
     }
+    cs_element_name(v, elem, nm, sizeof nm);
     cs_fail(in, "%s: %s is %s and cannot be set", fn, nm,
             v->causality == CS_C_OUTPUT ? "an output"
             : v->causality == CS_C_LOCAL ? "a local variable" : "the independent variable");
@@ -248,11 +252,15 @@ cs_status cs_set_float64(cs_instance *in, const char *fn, unsigned vr, double v)
         return CS_ERROR;
     if (!(var = typed(in, fn, vr, CS_T_FLOAT64, &e)) || !settable(in, fn, var, e))
         return CS_ERROR;
-    cs_element_name(var, e, nm, sizeof nm);
-    if (!isfinite(v))
+    if (!isfinite(v)) {
+        cs_element_name(var, e, nm, sizeof nm);
         return cs_fail(in, "%s: %s = %g must be finite (value not stored)", fn, nm, v);
-    if (in->model->check_float64 && in->model->check_float64(in, fn, var, e, nm, v) != CS_OK)
-        return CS_ERROR;
+    }
+    if (in->model->check_float64) {
+        cs_element_name(var, e, nm, sizeof nm);
+        if (in->model->check_float64(in, fn, var, e, nm, v) != CS_OK)
+            return CS_ERROR;
+    }
     in->f64[vr] = v;
     return CS_OK;
 }
@@ -277,9 +285,11 @@ cs_status cs_set_int32(cs_instance *in, const char *fn, unsigned vr, int v)
         return CS_ERROR;
     if (!(var = typed(in, fn, vr, CS_T_INT32, &e)) || !settable(in, fn, var, e))
         return CS_ERROR;
-    cs_element_name(var, e, nm, sizeof nm);
-    if (in->model->check_int32 && in->model->check_int32(in, fn, var, e, nm, v) != CS_OK)
-        return CS_ERROR;
+    if (in->model->check_int32) {
+        cs_element_name(var, e, nm, sizeof nm);
+        if (in->model->check_int32(in, fn, var, e, nm, v) != CS_OK)
+            return CS_ERROR;
+    }
     in->i32[vr - in->model->vr_int32_0] = v;
     return CS_OK;
 }

@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .instance import FMUInstance
     from .transfer import Float64Reader, Float64Writer
 
-__all__ = ["Exchange", "NAME", "library", "status"]
+__all__ = ["Exchange", "NAME", "PairLoop", "library", "status"]
 
 #: The kernel: ``fmu_src/kernels/fmi_exchange.c``.
 NAME = "fmi_exchange"
@@ -47,25 +47,58 @@ class _Struct(ctypes.Structure):
                 ("vr_out", _U), ("nvr_out", ctypes.c_size_t), ("out", _D), ("nval_out", ctypes.c_size_t)]
 
 
+_I = ctypes.POINTER(ctypes.c_int)
+_Z = ctypes.POINTER(ctypes.c_size_t)
+
+
+class _PairStruct(ctypes.Structure):
+    """``sa_pair`` of the kernel."""
+
+    _fields_ = [("plant", ctypes.POINTER(_Struct)), ("ctrl", ctypes.POINTER(_Struct)),
+                ("geti2", ctypes.c_void_p), ("getb2", ctypes.c_void_p), ("geti3", ctypes.c_void_p),
+                ("getb3", ctypes.c_void_p), ("vr_int", _U), ("n_int", ctypes.c_size_t), ("vr_bool", _U),
+                ("n_bool", ctypes.c_size_t), ("ctrl_from_plant", _Z), ("plant_from_ctrl", _Z),
+                ("rec_plant", _D), ("rec_ctrl", _D), ("rec_flags", _I), ("n_steps", ctypes.c_long),
+                ("stop_flag", ctypes.c_long), ("hold", ctypes.c_long), ("dt", ctypes.c_double),
+                ("k", ctypes.c_long), ("done_at", ctypes.c_long), ("finished", ctypes.c_int),
+                ("failed", ctypes.c_int), ("status", ctypes.c_int)]
+
+
+#: ``sa_pair.failed`` codes of the kernel.
+P_NONE, P_CTRL, P_INT, P_BOOL, P_NONFINITE, P_PLANT, P_SETUP = range(7)
+#: Most Int32 + Boolean outputs of the controller :class:`PairLoop` records per step.
+MAX_FLAGS = 64
+
 _status: dict[str, str] = {}
 
 
 @functools.lru_cache(maxsize=1)
-def library() -> Any:
-    """``softarm_exchange`` of the loaded kernel (built if needed), or ``None`` (see :func:`status`)."""
+def _cdll() -> Any:
     from ..kernel_build import build
     from ..resources import fmi_headers_dir
 
     try:
         path = build(NAME, include_dirs=[fmi_headers_dir()])
-        fn = ctypes.CDLL(str(path)).softarm_exchange
+        lib = ctypes.CDLL(str(path))
+        ex, pair = lib.softarm_exchange, lib.softarm_pair_run
     except (BuildError, OSError, AttributeError) as exc:
         _status["reason"] = f"{type(exc).__name__}: {exc}"
         return None
-    fn.restype = ctypes.c_int
-    fn.argtypes = [ctypes.POINTER(_Struct), ctypes.c_double, ctypes.c_double]
+    ex.restype = ctypes.c_int
+    ex.argtypes = [ctypes.POINTER(_Struct), ctypes.c_double, ctypes.c_double]
+    pair.restype = ctypes.c_int
+    pair.argtypes = [ctypes.POINTER(_PairStruct), ctypes.c_long]
     _status["reason"] = f"loaded {path}"
-    return fn
+    return lib
+
+
+def library() -> Any:
+    """``softarm_exchange`` of the loaded kernel (built if needed), or ``None`` (see :func:`status`)."""
+    lib = _cdll()
+    return None if lib is None else lib.softarm_exchange
+
+
+library.cache_clear = _cdll.cache_clear  # type: ignore[attr-defined]
 
 
 def status() -> str:
@@ -144,3 +177,144 @@ class Exchange:
         if x.failed == X_GET:
             raise self.reader.error(inst.get_name, x.status)
         raise RuntimeError(f"the exchange kernel has no functions of FMI {x.fmi_version}")  # pragma: no cover
+
+
+class PairLoop:
+    """A plant and a controller instance stepped together from C, ``n_steps`` steps of ``dt``.
+
+    Per step ``k`` (``t_k = k dt``): the controller's inputs are set from the plant's outputs
+    at ``t_k`` (``ctrl_from_plant``: for each value of ``ctrl.writer``, its index in
+    ``plant.reader.values``), the controller exchanges (set, doStep, get), its Int32 and
+    Boolean outputs are read, the plant's inputs are set from the controller's outputs
+    (``plant_from_ctrl``, indices into ``ctrl.reader.values``; they must be finite) and the
+    plant exchanges.  That is the Python master's order for a controller that is an FMU.
+    Recorded: :attr:`plant_rows` ``[k]`` the plant's outputs at ``t_k`` (row 0: the values in
+    ``plant.reader`` when made), :attr:`ctrl_rows` ``[k]`` the controller's Float64 outputs
+    after its step at ``t_k``, :attr:`flag_rows` ``[k]`` its Int32 outputs then its Booleans
+    (0/1).  ``stop_flag`` (an index into a flags row, or ``None``) ends the loop ``hold``
+    steps after the step it is first true.
+
+    Parameters
+    ----------
+    plant, ctrl : Exchange
+        Compiled exchanges (:attr:`Exchange.compiled`) of instances of one FMI version.
+    ctrl_from_plant, plant_from_ctrl : sequence of int
+    int_refs, bool_refs : sequence of VarRef
+        The controller's Int32 / Boolean outputs recorded each step (their getters' errors
+        name them as :mod:`softarm_fmu.sim.pair`'s getters do).
+    n_steps : int
+    dt : float
+    stop_flag : int or None
+    hold : int
+
+    Raises
+    ------
+    ParameterError
+        An exchange that is not compiled, instances of two FMI versions, an index out of range,
+        more than :data:`MAX_FLAGS` flags.
+    """
+
+    def __init__(self, plant: Exchange, ctrl: Exchange, ctrl_from_plant: Any, plant_from_ctrl: Any,
+                 int_refs: Any, bool_refs: Any, n_steps: int, dt: float, stop_flag: int | None, hold: int) -> None:
+        import numpy as np
+
+        lib = _cdll()
+        if lib is None or not (plant.compiled and ctrl.compiled):
+            raise ParameterError(f"the compiled pair loop needs the exchange kernel ({status()}) and "
+                                 "two compiled exchanges")
+        if plant.inst.fmi_version != ctrl.inst.fmi_version:
+            raise ParameterError(f"the pair loop steps instances of one FMI version, got FMI "
+                                 f"{plant.inst.fmi_version}.0 and {ctrl.inst.fmi_version}.0")
+        self.plant, self.ctrl, self.n_steps, self.dt = plant, ctrl, int(n_steps), float(dt)
+        n_in_c, n_out_p = ctrl.writer._nval, plant.reader._nval
+        n_in_p, n_out_c = plant.writer._nval, ctrl.reader._nval
+        self._cfp = np.ascontiguousarray(ctrl_from_plant, dtype=np.uintp)
+        self._pfc = np.ascontiguousarray(plant_from_ctrl, dtype=np.uintp)
+        if (self._cfp.shape != (n_in_c,) or self._pfc.shape != (n_in_p,)
+                or (n_in_c and self._cfp.max() >= n_out_p) or (n_in_p and self._pfc.max() >= n_out_c)):
+            raise ParameterError(f"pair loop maps: {n_in_c} indices below {n_out_p} and {n_in_p} below {n_out_c} "
+                                 f"expected, got {self._cfp.tolist()} and {self._pfc.tolist()}")
+        self.int_refs, self.bool_refs = list(int_refs), list(bool_refs)
+        n_int = sum(r.size for r in self.int_refs)
+        n_bool = sum(r.size for r in self.bool_refs)
+        if n_int + n_bool > MAX_FLAGS:
+            raise ParameterError(f"the pair loop records at most {MAX_FLAGS} Int32 and Boolean values, "
+                                 f"got {n_int + n_bool}")
+        n = self.n_steps
+        self.plant_rows = np.full((n + 1, n_out_p), np.nan)
+        self.plant_rows[0] = plant.reader.values
+        self.ctrl_rows = np.full((max(n, 1), n_out_c), np.nan)
+        self.flag_rows = np.zeros((max(n, 1), max(n_int + n_bool, 1)), dtype=np.intc)
+        self._vr_int = (ctypes.c_uint32 * max(n_int, 1))(*[v for r in self.int_refs for v in r.vrs])
+        self._vr_bool = (ctypes.c_uint32 * max(n_bool, 1))(*[v for r in self.bool_refs for v in r.vrs])
+        x = _PairStruct()
+        x.plant, x.ctrl = ctypes.pointer(plant._x), ctypes.pointer(ctrl._x)
+        f = ctrl.inst._f
+        if ctrl.inst.fmi_version == 2:
+            self._getters = ("fmi2GetInteger", "fmi2GetBoolean")
+            x.geti2, x.getb2 = (_address(f[n]) for n in self._getters)
+        else:
+            self._getters = ("fmi3GetInt32", "fmi3GetBoolean")
+            x.geti3, x.getb3 = (_address(f[n]) for n in self._getters)
+        x.vr_int, x.n_int = ctypes.cast(self._vr_int, _U), n_int
+        x.vr_bool, x.n_bool = ctypes.cast(self._vr_bool, _U), n_bool
+        x.ctrl_from_plant = self._cfp.ctypes.data_as(_Z)
+        x.plant_from_ctrl = self._pfc.ctypes.data_as(_Z)
+        x.rec_plant = self.plant_rows.ctypes.data_as(_D)
+        x.rec_ctrl = self.ctrl_rows.ctypes.data_as(_D)
+        x.rec_flags = self.flag_rows.ctypes.data_as(_I)
+        x.n_steps, x.hold, x.dt = n, int(hold), self.dt
+        x.stop_flag = -1 if stop_flag is None else int(stop_flag)
+        x.k, x.done_at, x.finished = 0, -1, 1 if n == 0 else 0
+        self._x, self._ref, self._fn = x, ctypes.byref(x), lib.softarm_pair_run
+        #: The code of the last :meth:`run` (``P_*``).
+        self.last = P_NONE
+
+    @property
+    def ctrl_step_made(self) -> bool:
+        """The last :meth:`run` ended at step :attr:`k` after the controller's step and flags
+        (the plant's inputs were not finite, or a plant call failed)."""
+        return self.last in (P_NONFINITE, P_PLANT)
+
+    @property
+    def k(self) -> int:
+        """The next step (after a failure: the step that failed)."""
+        return int(self._x.k)
+
+    @property
+    def finished(self) -> bool:
+        """The loop is over: all steps made, or ``hold`` steps after the stop flag."""
+        return bool(self._x.finished)
+
+    @property
+    def done_at(self) -> int | None:
+        """The step the stop flag was first true, or ``None``."""
+        return None if self._x.done_at < 0 else int(self._x.done_at)
+
+    def run(self, k_end: int) -> int:
+        """Make the steps up to ``k_end`` (exclusive; fewer if the loop finishes).
+
+        Returns
+        -------
+        int
+            :data:`P_NONE`, or :data:`P_NONFINITE` when the plant's inputs at step :attr:`k`
+            were not finite (nothing of that step was sent to the plant).
+
+        Raises
+        ------
+        FMUError
+            A call of step :attr:`k` failed: the error of that call, as from Python.
+        """
+        rc = self._fn(self._ref, int(k_end))
+        self.last = rc
+        if rc in (P_NONE, P_NONFINITE):
+            return rc
+        t = self.k * self.dt
+        if rc == P_CTRL:
+            self.ctrl._raise(t, self.dt)
+        if rc == P_PLANT:
+            self.plant._raise(t, self.dt)
+        if rc in (P_INT, P_BOOL):
+            refs = self.int_refs if rc == P_INT else self.bool_refs
+            raise self.ctrl.inst._error(f"{self._getters[rc - P_INT]}({[r.name for r in refs]})", self._x.status)
+        raise RuntimeError(f"the pair loop kernel refused its set-up (code {rc})")  # pragma: no cover

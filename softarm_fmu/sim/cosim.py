@@ -266,6 +266,7 @@ def simulate(
     progress: bool = False,
     instance_name: str = "softarm",
     max_record_bytes: int = MAX_RECORD_BYTES,
+    loop: Callable[..., None] | None = None,
 ) -> CosimResult:
     """Co-simulate the FMU with a controller.
 
@@ -293,6 +294,10 @@ def simulate(
         Show a tqdm progress bar.
     max_record_bytes : int
         Bound of the recording; a longer run is refused before it starts.
+    loop : callable, optional
+        The step loop, called as the default one is (``loop(inst, ctrl, names, rec, result,
+        n_steps, dt, stop_when_done, hold_s, bar)``, after the controller is made): for a
+        controller FMU, :func:`softarm_fmu.sim.pair.compiled_loop` steps both FMUs from C.
 
     Returns
     -------
@@ -359,7 +364,7 @@ def simulate(
                            max_record_bytes, duration, dt)
         rec = Recording.allocate(n_steps + 1, shapes, ctrl.telemetry)
         result.rec = rec
-        _loop(inst, ctrl, names, rec, result, n_steps, float(dt), stop_when_done, hold_s, bar)
+        (loop or _loop)(inst, ctrl, names, rec, result, n_steps, float(dt), stop_when_done, hold_s, bar)
         inst.terminate()
     except BaseException as exc:
         result.error = f"{type(exc).__name__}: {exc}"

@@ -37,7 +37,8 @@ from ..fmu import nav_variables as nv
 from ..telemetry import Channel
 from ..world.obstacles import Box, Rectangle, Sphere
 
-__all__ = ["nav_parameters", "NavFMUController", "run_pair", "PairResult", "PLANT_OUTPUTS", "plant_outputs"]
+__all__ = ["nav_parameters", "NavFMUController", "compiled_loop", "run_pair", "PairResult", "PLANT_OUTPUTS",
+           "plant_outputs"]
 
 #: Plant outputs the controller FMU reads (its inputs of the same names) in tip mode.
 PLANT_OUTPUTS: tuple[str, ...] = ("q", "x_tip", "J", "kappa")
@@ -293,7 +294,8 @@ class NavFMUController:
         outs = NAV_OUTPUTS + (("body_point", "body_s") if self.avoidance == "body" else ())
         self._r = inst.reader(outs)
         self._qc, self._xd, self._ro, self._gt = (self._r[n] for n in NAV_OUTPUTS)
-        self._exchange = inst.exchange(self._w, self._r).step
+        self.exchange = inst.exchange(self._w, self._r)
+        self._exchange = self.exchange.step
         if self.avoidance == "body":
             self._bp, self._bs = self._r["body_point"], self._r["body_s"]
         self._gi = typed.getter([f.variable("goal_index")], boolean=False)
@@ -362,6 +364,127 @@ class NavFMUController:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+#: Steps per call of the compiled loop: the progress bar moves and Ctrl-C is served between calls.
+CHUNK = 512
+
+
+def _offsets(refs: Sequence[Any]) -> dict[str, tuple[int, int]]:
+    """Name -> (first, end) of each variable's values in a transfer buffer of ``refs``."""
+    out, off = {}, 0
+    for r in refs:
+        out[r.name] = (off, off + r.size)
+        off += r.size
+    return out
+
+
+def compiled_loop(inst: FMUInstance, ctrl: "NavFMUController", names: Sequence[str], rec: Any, result: Any,
+                  n_steps: int, dt: float, stop_when_done: bool, hold_s: float, bar: Any) -> None:
+    """The step loop of :func:`softarm_fmu.sim.cosim.simulate` for SoftArmNav, both FMUs stepped from C.
+
+    Pass it as ``simulate(..., loop=compiled_loop)`` (or ``execute(..., loop=compiled_loop)``) with a
+    :class:`NavFMUController` from ``make_controller``.  The calls, their order and the
+    recording are those of the master's own loop with that controller
+    (:class:`~softarm_fmu.fmi.exchange.PairLoop`): every channel, ``q_cmd`` and the
+    telemetry (``r_o`` NaN where nothing is sensed, ``body_point`` / ``body_s`` NaN where no
+    body reading acted) are the same bit for bit, and so are the errors (an FMU's
+    :class:`~softarm_fmu.errors.FMUError`, a body-mode start touching an obstacle, a
+    non-finite set-point) and the part recorded before them.  Without the compiled kernel
+    (no C compiler) it is the master's own loop.
+
+    Raises
+    ------
+    ParameterError
+        ``ctrl`` is not a :class:`NavFMUController`, or the plant and the controller FMU are of
+        two FMI versions; a non-finite set-point (as the master raises it).
+    """
+    from ..fmi import exchange
+    from .cosim import INPUT, _loop, _nonfinite_setpoint
+
+    if not isinstance(ctrl, NavFMUController):
+        raise ParameterError(f"the compiled loop steps the controller FMU (a NavFMUController), not a "
+                             f"{type(ctrl).__name__}")
+    if exchange.library() is None:
+        _loop(inst, ctrl, names, rec, result, n_steps, dt, stop_when_done, hold_s, bar)
+        return
+    rd, wr = inst.reader(names), inst.writer([INPUT])
+    rd.read()
+    rec.t[0] = 0.0
+    for n in names:
+        rec.channels[n][0] = rd[n]
+    rec.n = 1
+    ctrl.reset(rec.q[0].copy(), rec.x_tip[0].copy())
+    p_off, c_off = _offsets(rd.refs), _offsets(ctrl._r.refs)
+    cfp = [i for n in ctrl.inputs for i in range(*p_off[n])]
+    pfc = list(range(*c_off["q_cmd"]))
+    f = ctrl.fmu
+    pl = exchange.PairLoop(inst.exchange(wr, rd), ctrl.exchange, cfp, pfc, [f.variable("goal_index")],
+                           [f.variable("done"), f.variable("sensed")], n_steps, dt,
+                           1 if stop_when_done else None, int(round(hold_s / dt)))
+    rc, err = exchange.P_NONE, None
+    try:
+        while not pl.finished:
+            rc = pl.run(min(pl.k + CHUNK, n_steps))
+            result.steps = pl.k
+            if bar is not None:
+                bar.update(pl.k - bar.n)
+            if rc != exchange.P_NONE:
+                break
+    except FMUError as exc:
+        err = _start_error(exc, ctrl.avoidance, pl.k)
+        if err is not exc:
+            err.__cause__ = exc
+    except BaseException:  # Ctrl-C between two calls: what was made is recorded
+        _scatter(pl, ctrl, rec, names, p_off, c_off, pl.k, pl.k)
+        raise
+    k = pl.k
+    # steps 0 .. k - 1 were made; of step k (a failure) the controller's part when it succeeded
+    ctrl_made = k + 1 if rc == exchange.P_NONFINITE or (err is not None and pl.ctrl_step_made) else k
+    _scatter(pl, ctrl, rec, names, p_off, c_off, k, ctrl_made, telemetry_of_failed=err is not None and
+             pl.ctrl_step_made)
+    if rc == exchange.P_NONFINITE:
+        raise _nonfinite_setpoint(rec.channels[INPUT][k], k * dt)
+    if err is not None:
+        raise err
+    if k:  # the final sample's telemetry: the last step's
+        for name in ctrl.telemetry:
+            rec.channels[name][k] = rec.channels[name][k - 1]
+
+
+def _scatter(pl: Any, ctrl: "NavFMUController", rec: Any, names: Sequence[str], p_off: dict[str, tuple[int, int]],
+             c_off: dict[str, tuple[int, int]], k: int, ctrl_made: int, telemetry_of_failed: bool = False) -> None:
+    """Copy the loop's rows into the recording as the master's loop writes them: samples 0..k,
+    ``q_cmd`` of the controller steps made (``ctrl_made``), their telemetry (the failed step's
+    only when its plant step failed: ``telemetry_of_failed``); the controller's ``done`` and
+    goal times."""
+    P, C, F = pl.plant_rows, pl.ctrl_rows, pl.flag_rows
+    rec.t[: k + 1] = np.arange(k + 1) * pl.dt
+    for n in names:
+        a, b = p_off[n]
+        ch = rec.channels[n]
+        ch[1: k + 1] = P[1: k + 1, a:b].reshape((k,) + ch.shape[1:])
+    rec.n = k + 1
+    m = ctrl_made
+    a, b = c_off["q_cmd"]
+    rec.channels["q_cmd"][:m] = C[:m, a:b]
+    t = k + 1 if telemetry_of_failed else min(m, k)
+    sensed = F[:t, 2].astype(bool)
+    a, b = c_off["xdot"]
+    rec.channels["xdot"][:t] = C[:t, a:b]
+    rec.channels["goal_index"][:t] = F[:t, 0]
+    a, b = c_off["r_o"]
+    rec.channels["r_o"][:t][sensed] = C[:t, a:b][sensed]
+    if ctrl.avoidance == "body":
+        s_a = c_off["body_s"][0]
+        has = np.isfinite(C[:t, s_a])
+        a, b = c_off["body_point"]
+        rec.channels["body_point"][:t][has] = C[:t, a:b][has]
+        rec.channels["body_s"][:t][has] = C[:t, s_a][has]
+    if m:
+        ctrl.done = bool(F[m - 1, 1])
+    ctrl._k = m
+    ctrl.goals_reached_at = [float(x) if x >= 0 else None for x in ctrl._gt[: ctrl.n_goals]]
 
 
 @dataclass

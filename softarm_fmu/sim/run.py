@@ -173,6 +173,7 @@ def execute(
     make_controller: Callable[[PlantInfo], Any] | None = None,
     stop_when_done: bool = True,
     avoidance: str | None = "tip",
+    loop: Callable[..., None] | None = None,
 ) -> RunOutcome:
     """Co-simulate one scenario and compute its metrics (no files).
 
@@ -182,7 +183,9 @@ def execute(
     ``avoidance``: ``"tip"`` (the paper's, default) or ``"body"`` (whole-body avoidance,
     docs/body_avoidance.md; needs the plant's ``phi``, ``length`` and ``J_body``); ``None``: body where the plant
     allows it, else tip (:func:`resolve_avoidance`; its note is in ``metrics["note"]``).
-    Ignored with ``make_controller``.
+    Ignored with ``make_controller``.  ``loop``: the master's step loop (see
+    :func:`~softarm_fmu.sim.cosim.simulate`; :func:`softarm_fmu.sim.pair.compiled_loop` for the
+    controller FMU of ``make_controller``).
 
     Raises
     ------
@@ -219,7 +222,7 @@ def execute(
     try:
         res = simulate(f, sc.q_start, float(sc.duration), float(gains.dt), factory, plant_params,
                        stop_when_done=stop_when_done, progress=progress,
-                       instance_name=f"{sc.name}-{controller}")
+                       instance_name=f"{sc.name}-{controller}", loop=loop)
     except RunIncomplete as exc:
         cause = exc.__cause__
         msg = str(exc)
