@@ -356,15 +356,38 @@ static const char *what(const sa_var *var, int elem, char *buf)
     return buf;
 }
 
+/* For an array that can no longer be set, which element the importer actually tried to change
+ * (the whole array is transferred), for check_access's message. */
+static const char *array_detail(const sa_instance *in, const sa_var *var, const double values[], char *detail,
+                                size_t n)
+{
+    char el[64], a[40], b[40];
+    unsigned e;
+    for (e = 0; e < var->size; ++e)
+        if (!(values[e] == in->s.real[var->vr + e]))
+            break;
+    if (e < var->size) {
+        sa_var_element_name(var, e, el, sizeof el);
+        sa_format_double(values[e], a, sizeof a);
+        sa_format_double(in->s.real[var->vr + e], b, sizeof b);
+        snprintf(detail, n, "; the first element that differs is %s = %s (current value %s)", el, a, b);
+    } else {
+        snprintf(detail, n, "; all %u values equal the current ones", var->size);
+    }
+    return detail;
+}
+
 /* May var be set in the current mode?  elem is the element set (-1: the whole variable, for
- * FMI 3.0), named only in a message (formatting it for every value set cost more than the rest
- * of the check); detail is appended to the messages of variables that may be set only before
- * exiting Initialization Mode. */
+ * FMI 3.0); values (FMI 3.0 arrays, else NULL) are the values transferred, whose first
+ * change is named in the messages of variables that may be set only before exiting
+ * Initialization Mode.  Names and details are formatted only for a message: formatting them
+ * for every value set cost more than the rest of the check. */
 static sa_status check_access(sa_instance *in, const char *fn, const sa_var *var, int elem,
-                              unsigned vr, const char *detail)
+                              unsigned vr, const double *values)
 {
     const unsigned before_init = SA_INSTANTIATED | SA_INIT_MODE;
-    char el[64];
+    char el[64], buf[256];
+#define DETAIL (values ? array_detail(in, var, values, buf, sizeof buf) : "")
     switch (var->causality) {
     case SA_C_INDEPENDENT:
         return sa_fail(in, "%s: the independent variable time cannot be set", fn);
@@ -372,7 +395,7 @@ static sa_status check_access(sa_instance *in, const char *fn, const sa_var *var
         if (var->variability == SA_V_FIXED && !(in->s.mode & before_init))
             return sa_fail(in, "%s: fixed parameter %s (value reference %u) cannot be set in %s, "
                            "only before exiting InitializationMode%s", fn, what(var, elem, el), vr,
-                           sa_mode_name(in->s.mode), detail);
+                           sa_mode_name(in->s.mode), DETAIL);
         return SA_OK;
     case SA_C_INPUT:
         if (!(in->s.mode & (before_init | SA_EVENT_MODE | SA_CONT_MODE | SA_STEP_MODE)))
@@ -384,7 +407,7 @@ static sa_status check_access(sa_instance *in, const char *fn, const sa_var *var
                 return sa_fail(in, "%s: the start value of state %s cannot be set in %s, only before "
                                "exiting InitializationMode%s%s", fn, what(var, elem, el), sa_mode_name(in->s.mode),
                                in->cfg.type == SA_MODEL_EXCHANGE ? " (use SetContinuousStates)" : "",
-                               detail);
+                               DETAIL);
             return SA_OK;
         }
         return sa_fail(in, "%s: %s (value reference %u) is a calculated output and cannot be set", fn,
@@ -393,6 +416,7 @@ static sa_status check_access(sa_instance *in, const char *fn, const sa_var *var
         return sa_fail(in, "%s: %s (value reference %u) is calculated and cannot be set", fn, what(var, elem, el),
                        vr);
     }
+#undef DETAIL
 }
 
 sa_status sa_check_set_float64(sa_instance *in, const char *fn, unsigned vr, double v)
@@ -402,7 +426,7 @@ sa_status sa_check_set_float64(sa_instance *in, const char *fn, unsigned vr, dou
     const sa_var *var = float64_var(in, vr, &elem);
     if (!var)
         return sa_fail(in, "%s: unknown Float64 value reference %u", fn, vr);
-    if (check_access(in, fn, var, (int)elem, vr, "") != SA_OK)
+    if (check_access(in, fn, var, (int)elem, vr, NULL) != SA_OK)
         return SA_ERROR;
     if (sa_check_value(var->name, var->size > 1 ? elem + 1 : 0, v, msg, sizeof msg))
         return sa_fail(in, "%s: %s (value not stored)", fn, msg);
@@ -412,24 +436,11 @@ sa_status sa_check_set_float64(sa_instance *in, const char *fn, unsigned vr, dou
 sa_status sa_check_set_float64_array(sa_instance *in, const char *fn, const sa_var *var,
                                      const double values[])
 {
-    char el[64], detail[256], a[40], b[40], msg[512];
+    char msg[512];
     unsigned e;
     if (var->size == 1 || var->vr == SOFTARM_VR_time)
         return sa_check_set_float64(in, fn, var->vr, values[0]);
-    /* for a variable that can no longer be set: which element the importer
-     * actually tried to change (the whole array is transferred) */
-    for (e = 0; e < var->size; ++e)
-        if (!(values[e] == in->s.real[var->vr + e]))
-            break;
-    if (e < var->size) {
-        sa_var_element_name(var, e, el, sizeof el);
-        sa_format_double(values[e], a, sizeof a);
-        sa_format_double(in->s.real[var->vr + e], b, sizeof b);
-        snprintf(detail, sizeof detail, "; the first element that differs is %s = %s (current value %s)", el, a, b);
-    } else {
-        snprintf(detail, sizeof detail, "; all %u values equal the current ones", var->size);
-    }
-    if (check_access(in, fn, var, -1, var->vr, detail) != SA_OK)
+    if (check_access(in, fn, var, -1, var->vr, values) != SA_OK)
         return SA_ERROR;
     for (e = 0; e < var->size; ++e)
         if (sa_check_value(var->name, e + 1, values[e], msg, sizeof msg))
