@@ -8,6 +8,7 @@ is specific to the SoftArm model.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Mapping, Sequence
@@ -56,7 +57,7 @@ class VarRef:
     @property
     def size(self) -> int:
         """Number of scalar elements."""
-        return int(np.prod(self.shape)) if self.shape else 1
+        return math.prod(self.shape)  # 1 for a scalar's shape ()
 
     def flat_index(self, idx: tuple[int, ...] | None) -> int | None:
         """Row-major 0-based index of the 1-based element ``idx`` (``None`` -> ``None``).

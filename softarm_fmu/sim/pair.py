@@ -391,13 +391,14 @@ def compiled_loop(inst: FMUInstance, ctrl: "NavFMUController", names: Sequence[s
     body reading acted) are the same bit for bit, and so are the errors (an FMU's
     :class:`~softarm_fmu.errors.FMUError`, a body-mode start touching an obstacle, a
     non-finite set-point) and the part recorded before them.  Without the compiled kernel
-    (no C compiler) it is the master's own loop.
+    (no C compiler), or for a plant and a controller FMU of two FMI versions, it is the
+    master's own loop.
 
     Raises
     ------
     ParameterError
-        ``ctrl`` is not a :class:`NavFMUController`, or the plant and the controller FMU are of
-        two FMI versions; a non-finite set-point (as the master raises it).
+        ``ctrl`` is not a :class:`NavFMUController`; a non-finite set-point (as the master
+        raises it).
     """
     from ..fmi import exchange
     from .cosim import INPUT, _loop, _nonfinite_setpoint
@@ -405,7 +406,7 @@ def compiled_loop(inst: FMUInstance, ctrl: "NavFMUController", names: Sequence[s
     if not isinstance(ctrl, NavFMUController):
         raise ParameterError(f"the compiled loop steps the controller FMU (a NavFMUController), not a "
                              f"{type(ctrl).__name__}")
-    if exchange.library() is None:
+    if exchange.library() is None or ctrl.fmu.fmi_version != inst.fmi_version:
         _loop(inst, ctrl, names, rec, result, n_steps, dt, stop_when_done, hold_s, bar)
         return
     rd, wr = inst.reader(names), inst.writer([INPUT])
@@ -481,10 +482,10 @@ def _scatter(pl: Any, ctrl: "NavFMUController", rec: Any, names: Sequence[str], 
         a, b = c_off["body_point"]
         rec.channels["body_point"][:t][has] = C[:t, a:b][has]
         rec.channels["body_s"][:t][has] = C[:t, s_a][has]
-    if m:
-        ctrl.done = bool(F[m - 1, 1])
     ctrl._k = m
-    ctrl.goals_reached_at = [float(x) if x >= 0 else None for x in ctrl._gt[: ctrl.n_goals]]
+    if m:  # the goal times the controller's last step read
+        ctrl.done = bool(F[m - 1, 1])
+        ctrl.goals_reached_at = [float(x) if x >= 0 else None for x in ctrl._gt[: ctrl.n_goals]]
 
 
 @dataclass

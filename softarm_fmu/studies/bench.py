@@ -341,9 +341,11 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
     ``"paper"``, ``avoidance`` to ``"tip"`` (the paper's; ``"body"``: whole-body
     avoidance, docs/body_avoidance.md), ``engine`` to ``"python"`` (``"c"``: the controller
     FMU SoftArmNav, loaded by the worker's initialiser, in place of the Python controller,
-    under the same master, recording and metrics).  The
+    under the same master, recording and metrics, both FMUs stepped from C:
+    :func:`~softarm_fmu.sim.pair.compiled_loop`).  The
     controller :data:`REFERENCE` runs MFI with the obstacles removed (tip mode: nothing to avoid).
     """
+    from ..sim.pair import compiled_loop
     from ..sim.run import execute
     from ..world.scenario import Scenario
 
@@ -374,7 +376,7 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
             check_engine(engine, (avoidance,))
             make, made = nav_factory(_WORKER["nav"], _WORKER["params"], sc, kind, avoidance)
             outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"], avoidance=avoidance,
-                              make_controller=make)
+                              make_controller=make, loop=compiled_loop)
         else:
             outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"], avoidance=avoidance)
         m = dict(outcome.metrics)

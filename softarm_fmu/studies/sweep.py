@@ -251,6 +251,7 @@ def run_sweep_one(task: SweepTask) -> dict[str, Any]:
     import numpy as np
 
     from ..evaluation.metrics import STALL_TIME_S
+    from ..sim.pair import compiled_loop
     from ..sim.run import execute
     from .bench import collision_details, failure_cause, nav_factory
 
@@ -259,10 +260,10 @@ def run_sweep_one(task: SweepTask) -> dict[str, Any]:
     outcome = None
     made: list[Any] = []
     try:
-        if task.engine == "c":  # the controller FMU SoftArmNav in place of the Python controller
+        if task.engine == "c":  # SoftArmNav in place of the Python controller, both FMUs stepped from C
             make, made = nav_factory(_STATE["nav"], task.params, sc, task.controller)
             outcome = execute(sc, task.controller, fmu=_STATE["fmu"], params=list(task.params),
-                              make_controller=make)
+                              make_controller=make, loop=compiled_loop)
         else:
             outcome = execute(sc, task.controller, fmu=_STATE["fmu"], params=list(task.params))
         m = dict(outcome.metrics)
