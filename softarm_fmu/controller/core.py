@@ -439,14 +439,13 @@ class Controller:
                       state=self._targets, p_cmd=self._q_cmd[5])
         self._q_T = q_T
         kp, kd = g.K_Pz, g.K_Dz
-        self._z = [qdot[j] + (-kp * (ql[j] - q_T[j]) - kd * qdot[j]) * dt for j in range(6)]
+        self._z = [qd + (-kp * (qm - qt) - kd * qd) * dt for qd, qm, qt in zip(qdot, ql, q_T)]
 
         # (6) integrate the set-points (anti-windup bounds)
         qc = self._q_cmd
-        lo, hi = self._c_lo, self._c_hi
-        for j in range(6):
-            v = qc[j] + qdot[j] * dt
-            qc[j] = lo[j] if v < lo[j] else (hi[j] if v > hi[j] else v)
+        for j, (c, qd, lo, hi) in enumerate(zip(qc, qdot, self._c_lo, self._c_hi)):
+            v = c + qd * dt
+            qc[j] = lo if v < lo else (hi if v > hi else v)
         self._k += 1
         return np.array(qc)
 
