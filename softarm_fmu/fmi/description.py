@@ -127,6 +127,9 @@ class FMUFile:
                 if el is not None:
                     self._elements.setdefault(el[0], []).append((el[1], v))
         self._cache: dict[str, VarRef] = {}
+        #: The library FMPy loaded for the first instance and its FMI functions' ctypes prototypes
+        #: (name -> (argtypes, restype)), reused by later instances (:class:`softarm_fmu.fmi.instance._Library`).
+        self._prototypes: tuple[str, dict[str, tuple[object, object]]] | None = None
 
     @property
     def model_identifier(self) -> str:

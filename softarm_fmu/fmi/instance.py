@@ -82,9 +82,17 @@ class FMUInstance:
         raise NotImplementedError
 
     def _load(self, instance_name: str) -> Any:
-        md = self.fmu.model_description
-        return self._slave_class()(guid=md.guid, unzipDirectory=str(self.fmu.unzipdir),
-                                   modelIdentifier=self.fmu.model_identifier, instanceName=instance_name)
+        """The loaded library with its FMI functions: FMPy's slave for the first instance of the
+        FMU file, then :class:`_Library` with the prototypes FMPy gave them."""
+        f = self.fmu
+        if f._prototypes is None:
+            md = f.model_description
+            slave = self._slave_class()(guid=md.guid, unzipDirectory=str(f.unzipdir),
+                                        modelIdentifier=f.model_identifier, instanceName=instance_name)
+            f._prototypes = (str(slave.dll._name),
+                             {n: (fn.argtypes, fn.restype) for n, fn in slave._functions.items()})
+            return slave
+        return _Library(*f._prototypes)
 
     def _instantiate(self, name: bytes, token: bytes, logging_on: bool) -> Any:  # pragma: no cover
         raise NotImplementedError
@@ -214,6 +222,38 @@ class FMUInstance:
 
     def __exit__(self, *exc: object) -> None:
         self.free()
+
+
+class _Library:
+    """The FMU's shared library (``path``, the one FMPy loaded) loaded again, its FMI functions
+    bound with the prototypes FMPy gave them for the first instance (``argtypes``, ``restype``).
+
+    FMPy's slave classes derive every prototype by introspecting their own methods each time
+    one is made, about 1.5 ms a slave: more than a bench run's co-simulation of the controller
+    FMU.  The library is loaded as FMPy loads it (from its folder, which is the working
+    directory while it loads) and unloaded by :meth:`freeLibrary`, as FMPy's slave is.
+    """
+
+    def __init__(self, path: str, prototypes: Mapping[str, tuple[Any, Any]]) -> None:
+        import os
+
+        cwd = os.getcwd()
+        os.chdir(Path(path).parent)
+        try:
+            self.dll = ctypes.CDLL(path)
+        finally:
+            os.chdir(cwd)
+        self._functions: dict[str, Any] = {}
+        for name, (argtypes, restype) in prototypes.items():
+            fn = getattr(self.dll, name)
+            fn.argtypes, fn.restype = argtypes, restype
+            self._functions[name] = fn
+
+    def freeLibrary(self) -> None:
+        """Unload the library (FMPy's ``freeLibrary`` of its handle)."""
+        from fmpy import freeLibrary
+
+        freeLibrary(self.dll._handle)
 
 
 class FMU2Instance(FMUInstance):
