@@ -103,18 +103,13 @@ def test_only_a_controller_fmu_can_be_stepped_from_c(fmu_paths) -> None:
         execute(load_scenario("fig5"), "mfi", fmu=fmu_paths[2], loop=compiled_loop)
 
 
-def test_without_a_compiler_it_is_the_masters_loop(fmu_paths, nav_paths, monkeypatch, tmp_path) -> None:
+def test_without_a_compiler_it_is_the_masters_loop(fmu_paths, nav_paths, request) -> None:
     plant, nav = load_fmu(fmu_paths[2]), load_fmu(nav_paths[2])
     sc = load_scenario("fig6")
     a, _ = _run(plant, nav, sc, "mfi", "tip", None)
-    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    monkeypatch.setenv("SOFTARM_BUILD_DIR", str(tmp_path / "build"))
-    X.library.cache_clear()
-    try:
-        b, _ = _run(plant, nav, sc, "mfi", "tip", compiled_loop)
-        assert X.library() is None
-    finally:
-        X.library.cache_clear()
+    request.getfixturevalue("no_compiler")  # from here on
+    b, _ = _run(plant, nav, sc, "mfi", "tip", compiled_loop)
+    assert X.library() is None
     _assert_same(a, b)
 
 

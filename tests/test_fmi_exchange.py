@@ -7,6 +7,7 @@ of every step must be equal bit for bit, and every failure must be the same
 """
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -27,6 +28,33 @@ def _open(path):  # noqa: ANN001, ANN202
     return inst, inst.writer(["q_cmd"]), inst.reader(RECORDED)
 
 
+@contextlib.contextmanager
+def _two(path):  # noqa: ANN001, ANN202
+    """Two initialised instances of ``path`` (instance, writer, reader each), freed after."""
+    a, b = _open(path), _open(path)
+    try:
+        yield a, b
+    finally:
+        a[0].free()
+        b[0].free()
+
+
+def _same_steps(a, b, n: int) -> None:  # noqa: ANN001
+    """``n`` steps: ``a`` by its exchange, ``b`` by the three Python calls; the outputs equal each step."""
+    (ia, wa, ra), (ib, wb, rb) = a, b
+    x = ia.exchange(wa, ra)
+    ra.read()
+    rb.read()
+    assert np.array_equal(ra.values, rb.values)
+    for k in range(n):
+        wa.values[:] = wb.values[:] = _inputs(k)
+        x.step(k * DT, DT)
+        wb.write()
+        ib.do_step(k * DT, DT)
+        rb.read()
+        assert np.array_equal(ra.values, rb.values), f"step {k}"
+
+
 def _inputs(k: int) -> list[float]:
     """A set-point sweeping the actuators' ranges (tendon pulls, pressure)."""
     return [0.004 * (1 + math.sin(0.05 * k)), 0.003 * (1 + math.cos(0.03 * k)), 0.002, 0.1 * math.sin(0.01 * k),
@@ -41,33 +69,16 @@ def test_the_kernel_is_built_and_loaded() -> None:
 
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_the_compiled_exchange_equals_the_python_calls_bit_for_bit(fmu_paths, fmi: int) -> None:
-    a, wa, ra = _open(fmu_paths[fmi])
-    b, wb, rb = _open(fmu_paths[fmi])
-    try:
-        xa = a.exchange(wa, ra)
-        assert xa.compiled
-        ra.read()
-        rb.read()
-        assert np.array_equal(ra.values, rb.values)
-        for k in range(400):
-            wa.values[:] = wb.values[:] = _inputs(k)
-            xa.step(k * DT, DT)
-            wb.write()
-            b.do_step(k * DT, DT)
-            rb.read()
-            assert np.array_equal(ra.values, rb.values), f"step {k}"
-        a.do_step(400 * DT, DT)  # both are at t = 400 dt (a step elsewhere would be refused)
-        b.do_step(400 * DT, DT)
-    finally:
-        a.free()
-        b.free()
+    with _two(fmu_paths[fmi]) as (a, b):
+        assert a[0].exchange(a[1], a[2]).compiled
+        _same_steps(a, b, 400)
+        a[0].do_step(400 * DT, DT)  # both are at t = 400 dt (a step elsewhere would be refused)
+        b[0].do_step(400 * DT, DT)
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_a_rejected_input_is_the_setters_error_and_nothing_is_stepped(fmu_paths, fmi: int) -> None:
-    a, w, r = _open(fmu_paths[fmi])
-    b, wb, _ = _open(fmu_paths[fmi])
-    try:
+    with _two(fmu_paths[fmi]) as ((a, w, r), (b, wb, _)):
         x = a.exchange(w, r)
         w.values[:] = wb.values[:] = [0.0, 0.0, 0.0, 0.0, 0.0, float("nan")]
         with pytest.raises(FMUError) as got:
@@ -79,16 +90,11 @@ def test_a_rejected_input_is_the_setters_error_and_nothing_is_stepped(fmu_paths,
         assert "q_cmd" in str(got.value)
         assert a.log_text() == b.log_text()  # one message: the FMU saw no doStep after the failed set (errors
         assert len(a.log_text().splitlines()) == 1  # are sticky: a later call would log an illegal sequence)
-    finally:
-        a.free()
-        b.free()
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_a_failed_step_is_do_steps_error(fmu_paths, fmi: int) -> None:
-    a, w, r = _open(fmu_paths[fmi])
-    b, _, _ = _open(fmu_paths[fmi])
-    try:
+    with _two(fmu_paths[fmi]) as ((a, w, r), (b, _, _)):
         x = a.exchange(w, r)
         r.values[:] = -1.0
         with pytest.raises(FMUError) as got:
@@ -98,15 +104,11 @@ def test_a_failed_step_is_do_steps_error(fmu_paths, fmi: int) -> None:
         assert str(got.value) == str(want.value)
         assert f"fmi{fmi}DoStep(t=0.5, h=0.02)" in str(got.value) and "differs from the FMU's time" in str(got.value)
         assert np.all(r.values == -1.0)  # nothing was read after the failed step
-    finally:
-        a.free()
-        b.free()
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_a_failed_read_is_the_getters_error(fmu_paths, fmi: int) -> None:
-    a, w, r = _open(fmu_paths[fmi])
-    try:
+    with _two(fmu_paths[fmi]) as ((a, w, r), _):
         x = a.exchange(w, r)
         r._vrs[0] = 987654  # a value reference the FMU does not have
         with pytest.raises(FMUError, match=r"(?s)(fmi2GetReal|fmi3GetFloat64)\(\['q', 'x_tip'.*unknown Float64 "
@@ -116,44 +118,19 @@ def test_a_failed_read_is_the_getters_error(fmu_paths, fmi: int) -> None:
         with pytest.raises(FMUError) as want:
             r.read()
         assert want.value.function == f"{a.get_name}(['q', 'x_tip', 'J', 'kappa', 'length', 'body'])"
-    finally:
-        a.free()
 
 
 def test_a_writer_of_another_instance_is_refused(fmu_paths) -> None:
-    a, w, r = _open(fmu_paths[2])
-    b, wb, _ = _open(fmu_paths[2])
-    try:
+    with _two(fmu_paths[2]) as ((a, _, r), (_, wb, _)):
         with pytest.raises(ParameterError, match="must belong to its instance 'SoftArm-fmi2.fmu'"):
             a.exchange(wb, r)
-    finally:
-        a.free()
-        b.free()
 
 
-def test_without_a_compiler_the_python_calls_give_the_same_values(fmu_paths, monkeypatch, tmp_path) -> None:
-    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    monkeypatch.setenv("SOFTARM_BUILD_DIR", str(tmp_path / "build"))
-    X.library.cache_clear()
-    try:
-        assert X.library() is None
-        assert "no C compiler found" in X.status() and "no-such-cc" in X.status()
-        a, wa, ra = _open(fmu_paths[2])
-        b, wb, rb = _open(fmu_paths[2])
-        try:
-            xa = a.exchange(wa, ra)
-            assert not xa.compiled
-            for k in range(50):
-                wa.values[:] = wb.values[:] = _inputs(k)
-                xa.step(k * DT, DT)
-                wb.write()
-                b.do_step(k * DT, DT)
-                rb.read()
-                assert np.array_equal(ra.values, rb.values)
-            with pytest.raises(FMUError, match="fmi2DoStep"):
-                xa.step(7.0, DT)
-        finally:
-            a.free()
-            b.free()
-    finally:
-        X.library.cache_clear()
+def test_without_a_compiler_the_python_calls_give_the_same_values(fmu_paths, no_compiler) -> None:
+    assert X.library() is None
+    assert "no C compiler found" in X.status() and "no-such-cc" in X.status()
+    with _two(fmu_paths[2]) as (a, b):
+        assert not a[0].exchange(a[1], a[2]).compiled
+        _same_steps(a, b, 50)
+        with pytest.raises(FMUError, match="fmi2DoStep"):
+            a[0].exchange(a[1], a[2]).step(7.0, DT)

@@ -132,22 +132,16 @@ def test_kernel_on_a_collision_and_a_tie() -> None:
         assert got[0] < 0.0 and got[2] == len(obs) - (2 if len(obs) > 1 else 1)
 
 
-def test_without_a_compiler_numpy_computes_and_says_why(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+def test_without_a_compiler_numpy_computes_and_says_why(no_compiler) -> None:
     cfg = _smooth(80, 3)
     obs = _obstacles(3, True)
     want = tube_closest(*cfg, obs, 0.015, kernel="numpy")
-    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    monkeypatch.setenv("SOFTARM_BUILD_DIR", str(tmp_path / "build"))
-    tube_kernel.library.cache_clear()
-    try:
-        assert tube_kernel.library() is None
-        assert "no C compiler found" in tube_kernel.status() and "no-such-cc" in tube_kernel.status()
-        assert tube_closest(*cfg, obs, 0.015) == want  # auto: numpy, same answer
-        with pytest.raises(BuildError, match="tube kernel is not available: BuildError: no C compiler"):
-            tube_closest(*cfg, obs, 0.015, kernel="c")
-        assert not (tmp_path / "build" / "kernels").exists() or not any((tmp_path / "build" / "kernels").iterdir())
-    finally:
-        tube_kernel.library.cache_clear()
+    assert tube_kernel.library() is None
+    assert "no C compiler found" in tube_kernel.status() and "no-such-cc" in tube_kernel.status()
+    assert tube_closest(*cfg, obs, 0.015) == want  # auto: numpy, same answer
+    with pytest.raises(BuildError, match="tube kernel is not available: BuildError: no C compiler"):
+        tube_closest(*cfg, obs, 0.015, kernel="c")
+    assert not (no_compiler / "kernels").exists() or not any((no_compiler / "kernels").iterdir())
 
 
 def test_the_library_is_built_once_per_source(tmp_path) -> None:

@@ -94,22 +94,6 @@ def matmul(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]) -> Mat3:
             (a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21, a20 * b02 + a21 * b12 + a22 * b22))
 
 
-def matmul_tn(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]) -> Mat3:
-    """``a^T b`` for 3x3 matrices: the same products and sums, in the same order, as
-    ``matmul(transpose(a), b)``, without the transposed copy."""
-    a0, a1, a2 = a[0], a[1], a[2]
-    a00, a01, a02 = a0[0], a0[1], a0[2]
-    a10, a11, a12 = a1[0], a1[1], a1[2]
-    a20, a21, a22 = a2[0], a2[1], a2[2]
-    b0, b1, b2 = b[0], b[1], b[2]
-    b00, b01, b02 = b0[0], b0[1], b0[2]
-    b10, b11, b12 = b1[0], b1[1], b1[2]
-    b20, b21, b22 = b2[0], b2[1], b2[2]
-    return ((a00 * b00 + a10 * b10 + a20 * b20, a00 * b01 + a10 * b11 + a20 * b21, a00 * b02 + a10 * b12 + a20 * b22),
-            (a01 * b00 + a11 * b10 + a21 * b20, a01 * b01 + a11 * b11 + a21 * b21, a01 * b02 + a11 * b12 + a21 * b22),
-            (a02 * b00 + a12 * b10 + a22 * b20, a02 * b01 + a12 * b11 + a22 * b21, a02 * b02 + a12 * b12 + a22 * b22))
-
-
 def matvec(a: Sequence[Sequence[float]], v: Sequence[float]) -> Vec3:
     """``a v`` for a 3x3 matrix ``a``."""
     return (

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from .geometry import Vec3, cross, log_so3, matmul_tn, matvec, rotation_onto
+from .geometry import Vec3, cross, log_so3, matmul, matvec, rotation_onto, transpose
 
 #: Commanded speeds below this [m/s] count as ``|xdot| = 0`` (eq. 10's first case).
 ZERO_SPEED = 1e-12
@@ -40,7 +40,7 @@ def geometric_force(r_g: Sequence[float], xdot: Sequence[float], K_omega: float,
         return (0.0, 0.0, 0.0)
     R_v = rotation_onto(r_ref, xdot)
     R_g = rotation_onto(r_ref, r_g)
-    w_e = log_so3(matmul_tn(R_g, R_v))
+    w_e = log_so3(matmul(transpose(R_g), R_v))
     w_g = (-K_omega * w_e[0], -K_omega * w_e[1], -K_omega * w_e[2])
     w_ref = matvec(R_g, w_g)
     return cross(w_ref, xdot)
