@@ -28,7 +28,9 @@ one CPU (``os.sched_setaffinity``, where available):
 
 ``--avoidance body`` measures whole-body avoidance (docs/body_avoidance.md): the loop
 then also reads ``phi``, ``length`` and ``J_body`` from the plant.  The load average
-before and after is printed: the machine may be shared.
+before and after is printed: the machine may be shared; and so is the machine's speed
+before and after (the best of 3 pure Python loops of 10 million additions), because a
+shared virtual machine's speed drifts without any load of its own.
 
 Targets: at least 5,000 closed-loop steps/s (100 x real time at dt = 0.02 s) in either mode, and
 at least 20,000 in tip mode on fig7, on one core of a quiet machine (the studies' target: a
@@ -37,6 +39,7 @@ bench of thousands of scenes at the speed of its loop).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import statistics
@@ -46,6 +49,19 @@ import time
 import numpy as np
 
 from softarm_fmu.sim.cosim import ControllerBase
+
+
+def _python_speed() -> float:
+    """Seconds a pure Python loop of 10 million additions takes now (the best of 3): the
+    machine's speed at the moment, to compare runs on a machine whose speed drifts."""
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        s = 0
+        for i in range(10_000_000):
+            s += i
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def _pin_one_core() -> str:
@@ -100,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     if load0 is not None:
         print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} on {os.cpu_count()} CPUs")
     print(f"python {platform.python_version()} on {platform.machine()}, {platform.processor() or platform.system()}")
+    print(f"machine speed: 10 million Python additions in {_python_speed():.2f} s (before)")
     from softarm_fmu.fmi import exchange
 
     print(f"set/doStep/get per step: {'one call, compiled kernel' if exchange.library() else 'three Python calls'} "
@@ -164,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     ok = statistics.median(rates) >= target
     print(f"target >= {target:,} steps/s ({'tip mode, fig7' if target == 20_000 else 'either mode'}): "
           f"{'met' if ok else 'NOT met'}")
+    print(f"machine speed: 10 million Python additions in {_python_speed():.2f} s (after)")
     if load0 is not None:
         l1 = os.getloadavg()
         print(f"load average after: {l1[0]:.2f} {l1[1]:.2f} {l1[2]:.2f}")
