@@ -117,6 +117,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
     p.add_argument("--engine", choices=["python", "c"], default="python",
                    help="closed loop: the Python controller (default) or the controller FMU SoftArmNav (c)")
+    p.add_argument("--avoidance", choices=["tip", "body"], default="tip",
+                   help="tip (the paper's, default) or body (whole-body avoidance) for every run; recompute a "
+                        "cell with softarm run ... --avoidance of the same mode")
     _add_dask(p)
     p.add_argument("--out", default=None, help="output folder (default: out/sweep)")
     p.add_argument("--no-plots", action="store_true", help="skip the heat maps")

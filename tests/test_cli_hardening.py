@@ -341,6 +341,28 @@ def test_sigterm_of_run_removes_the_extracted_fmu(fmu_paths, tmp_path: Path) -> 
     assert _extracted(private) == []
 
 
+def test_the_clean_up_can_be_entered_again_by_the_sigterm_handler(fmu_paths, tmp_path: Path) -> None:
+    """A pool worker that is running its exit handlers (inside ``remove_extracted``) when the pool
+    terminates it gets SIGTERM there, and the handler removes the folders again: that must not
+    wait for itself (it did, with a plain lock, and hung the pool's ``terminate``)."""
+    code = (
+        "import os, signal, threading\n"
+        "from softarm_fmu.fmi import extract, load_fmu\n"
+        f"f = load_fmu({str(fmu_paths[2])!r})\n"
+        "extract._install_sigterm()\n"
+        "with extract._LOCK:  # as inside remove_extracted at exit\n"
+        "    print(f.unzipdir, flush=True)\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)  # the handler runs here, in this thread\n"
+        "print('not reached', flush=True)\n")
+    private = tmp_path / "tmp"
+    private.mkdir()
+    env = {**os.environ, "TMPDIR": str(private), "PYTHONPATH": str(ROOT)}
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
+    assert p.returncode == -signal.SIGTERM, p.stderr[-2000:]
+    unzipped = Path(p.stdout.split()[0])
+    assert unzipped.parent == private and not unzipped.exists() and "not reached" not in p.stdout
+
+
 # ----------------------------------------------------------------------------- 11: analyze on allowed values
 
 

@@ -180,13 +180,31 @@ def test_named_scenario_cell_equals_softarm_run(tmp_path: Path, fmu_paths) -> No
     assert not (out / "success_rate.png").exists()
     r = runs[3]
     assert (r["c_e"], r["K_v"]) == ("3e-05", "40.0")
+    assert {x["avoidance"] for x in runs} == {"tip"}  # the sweep's default; softarm run's is body where it can
     run_out = tmp_path / "run"
     assert main(["run", "fig5", "--controller", "efp", "--param", "c_e=3e-5", "--param", "K_v=40",
-                 "--param", "plant.tau[6]=0.05", "--no-plots", "--out", str(run_out)]) == 0
+                 "--param", "plant.tau[6]=0.05", "--avoidance", "tip", "--no-plots", "--out", str(run_out)]) == 0
     m = json.loads((run_out / "metrics.json").read_text())
     assert (r["success"] == "True") == bool(m["success"])
     assert _f(r["time_to_goal_s"]) == (m["time_to_goals_s"][-1] if m["success"] else None)
     assert int(r["steps"]) == m["steps"]
+    assert float(r["final_error_m"]) == m["final_error_m"]  # the same run, to the last bit
+
+
+def test_a_body_mode_sweep_cell_equals_softarm_run_in_body_mode(tmp_path: Path, fmu_paths) -> None:
+    out = tmp_path / "fig5"
+    assert main(["sweep", "fig5", "--param", "K_P=7", "--param", "c=1.5", "--avoidance", "body", "--out", str(out),
+                 "--no-plots"]) == 0
+    (r,) = _read(out / "runs.csv")
+    assert r["avoidance"] == "body"
+    assert json.loads((out / "sweep.json").read_text())["avoidance"] == "body"
+    for mode in ("body", "tip"):
+        run_out = tmp_path / mode
+        assert main(["run", "fig5", "--param", "K_P=7", "--param", "c=1.5", "--avoidance", mode, "--no-plots",
+                     "--out", str(run_out)]) == 0
+        m = json.loads((run_out / "metrics.json").read_text())
+        same = int(r["steps"]) == m["steps"] and float(r["final_error_m"]) == m["final_error_m"]
+        assert same == (mode == "body"), mode  # body mode is another run: fig5 reaches its goal a step later
 
 
 def test_one_swept_parameter_is_a_one_row_map_and_more_are_panels() -> None:

@@ -20,7 +20,9 @@ from ..errors import FMUError
 __all__ = ["extract_fmu", "remove_extracted"]
 
 _EXTRACTED: list[Path] = []
-_LOCK = threading.Lock()
+#: Re-entrant: SIGTERM can arrive while this thread is inside :func:`remove_extracted` (a pool
+#: worker running its exit handlers when the pool terminates it), and the handler calls it again.
+_LOCK = threading.RLock()
 _SIGTERM_INSTALLED = [False]
 
 
@@ -34,8 +36,8 @@ def remove_extracted() -> None:
 
 
 def _on_sigterm(signum: int, frame: FrameType | None) -> None:  # pragma: no cover - signal path
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM during the clean-up ends the process
     remove_extracted()
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     os.kill(os.getpid(), signal.SIGTERM)
 
 

@@ -78,7 +78,7 @@ FAILURES: tuple[str, ...] = ("error", "tip_collision", "body_collision", "stall"
 
 #: Columns of ``runs.csv`` after the parameter columns.
 RUN_COLUMNS: tuple[str, ...] = (
-    "scene", "seed", "controller", "success", "failure", "time_to_goal_s", "goals_reached", "goals_total",
+    "scene", "seed", "controller", "avoidance", "success", "failure", "time_to_goal_s", "goals_reached", "goals_total",
     "final_error_m", "min_tip_clearance_m", "min_body_clearance_m", "tip_path_min_clearance_m",
     "collided_with", "stalled", "sim_time_s", "steps", "wall_time_s", "error",
 )
@@ -214,6 +214,7 @@ class SweepTask:
     duration: float | None = None
     kinds: tuple[str, ...] = field(default=())
     engine: str = "python"
+    avoidance: str = "tip"
 
 
 _STATE: dict[str, Any] = {}
@@ -243,7 +244,8 @@ def _scene(task: SweepTask) -> tuple[Any, tuple[str, ...]]:
 
 
 def _head(task: SweepTask, scene: str) -> dict[str, Any]:
-    return {"cell": task.cell, **dict(task.columns), "scene": scene, "seed": task.seed, "controller": task.controller}
+    return {"cell": task.cell, **dict(task.columns), "scene": scene, "seed": task.seed, "controller": task.controller,
+            "avoidance": task.avoidance}
 
 
 def run_sweep_one(task: SweepTask) -> dict[str, Any]:
@@ -261,11 +263,12 @@ def run_sweep_one(task: SweepTask) -> dict[str, Any]:
     made: list[Any] = []
     try:
         if task.engine == "c":  # SoftArmNav in place of the Python controller, both FMUs stepped from C
-            make, made = nav_factory(_STATE["nav"], task.params, sc, task.controller)
+            make, made = nav_factory(_STATE["nav"], task.params, sc, task.controller, task.avoidance)
             outcome = execute(sc, task.controller, fmu=_STATE["fmu"], params=list(task.params),
-                              make_controller=make, loop=compiled_loop)
+                              avoidance=task.avoidance, make_controller=make, loop=compiled_loop)
         else:
-            outcome = execute(sc, task.controller, fmu=_STATE["fmu"], params=list(task.params))
+            outcome = execute(sc, task.controller, fmu=_STATE["fmu"], params=list(task.params),
+                              avoidance=task.avoidance)
         m = dict(outcome.metrics)
     except SoftArmError as exc:
         outcome = getattr(exc, "partial", None)
@@ -305,35 +308,41 @@ def sweep_error_row(task: SweepTask, exc: BaseException) -> dict[str, Any]:
 
 
 def make_tasks(axes: Sequence[Axis], controller: str, scenario: Any = None, env: str | None = None,
-               seeds: int = 1, duration: float | None = None, engine: str = "python") -> list[SweepTask]:
+               seeds: int = 1, duration: float | None = None, engine: str = "python",
+               avoidance: str = "tip") -> list[SweepTask]:
     """Every cell on every scene (cell-major)."""
     tasks = []
     for i, cell in enumerate(grid(axes)):
         cols = tuple((a.name, a.column(cell[a.name])) for a in axes)
         params = tuple(f"{a.name}={cell[a.name]}" for a in axes)
         if env is not None:
-            tasks += [SweepTask(i, cols, params, controller, env=env, seed=s, duration=duration, engine=engine)
-                      for s in range(int(seeds))]
+            tasks += [SweepTask(i, cols, params, controller, env=env, seed=s, duration=duration, engine=engine,
+                                avoidance=avoidance) for s in range(int(seeds))]
         else:
             tasks.append(SweepTask(i, cols, params, controller, scenario=scenario, duration=duration,
-                                   engine=engine))
+                                   engine=engine, avoidance=avoidance))
     return tasks
 
 
 def run_sweep(axes: Sequence[Axis], fmu: str | Path, *, controller: str = "mfi", scenario: Any = None,
               env: str | None = None, seeds: int = 1, duration: float | None = None, workers: int = 1,
               dask: DaskOptions | None = None, progress: bool = True, engine: str = "python",
-              nav_fmu: str | Path | None = None) -> list[dict[str, Any]]:
+              nav_fmu: str | Path | None = None, avoidance: str = "tip") -> list[dict[str, Any]]:
     """Run the sweep; one row per (cell, scene), in cell then scene order.
 
     ``scenario`` (a name, TOML path or Scenario) or ``env`` (a distribution, with ``seeds``).
     ``engine`` ``"c"``: the controller FMU SoftArmNav (``nav_fmu``, default the built one of the
     plant's FMI version) in place of the Python controller, as ``softarm bench --engine c``
-    (:func:`softarm_fmu.studies.bench.run_bench`); not through Dask.
+    (:func:`softarm_fmu.studies.bench.run_bench`); not through Dask.  ``avoidance``: ``"tip"``
+    (the paper's, the default) or ``"body"`` (docs/body_avoidance.md) for every run; a cell is
+    recomputed by ``softarm run SCENE --param ... --avoidance`` of the same mode.
     """
+    from ..controller.core import AVOIDANCE_MODES
     from .bench import check_engine, default_nav_fmu
 
-    check_engine(engine)
+    if avoidance not in AVOIDANCE_MODES:
+        raise ParameterError(f"--avoidance {avoidance!r}: expected one of {list(AVOIDANCE_MODES)}")
+    check_engine(engine, (avoidance,))
     if (scenario is None) == (env is None):
         raise ParameterError("a sweep needs a scenario or --env NAME, not both")
     if env is not None:
@@ -354,7 +363,7 @@ def run_sweep(axes: Sequence[Axis], fmu: str | Path, *, controller: str = "mfi",
             raise ParameterError("--engine c runs in this process or a --workers pool, not through Dask "
                                  "(the Dask workers receive the plant FMU only)")
         init_params = (str(nav_fmu) if nav_fmu is not None else str(default_nav_fmu(fmu)),)
-    tasks = make_tasks(axes, controller, scenario, env, seeds, duration, engine)
+    tasks = make_tasks(axes, controller, scenario, env, seeds, duration, engine, avoidance)
     return run_tasks(run_sweep_one, tasks, fmu, init_params, init=_init, error_row=sweep_error_row,
                      workers=workers, dask=dask, progress=progress, desc="sweep")
 
@@ -597,28 +606,31 @@ def cli_sweep(args: argparse.Namespace) -> int:
                         allowed=SWEEP_FILES)  # before any run: a bad --out costs nothing
     t0 = time.perf_counter()
     engine = str(getattr(args, "engine", None) or "python")
+    avoidance = str(getattr(args, "avoidance", None) or "tip")
     nav = None
     if engine == "c":
         from ..fmu.nav_build import build_nav_fmu
         from .bench import check_engine
 
-        check_engine(engine)
+        check_engine(engine, (avoidance,))
         if dask is not None:
             raise ParameterError("--engine c runs in this process or a --workers pool, not through Dask")
         nav = build_nav_fmu(fmi)
     rows = run_sweep(axes, fmu, controller=str(args.controller), scenario=scenario, env=env, seeds=seeds,
-                     duration=duration, workers=workers, dask=dask, progress=True, engine=engine, nav_fmu=nav)
+                     duration=duration, workers=workers, dask=dask, progress=True, engine=engine, nav_fmu=nav,
+                     avoidance=avoidance)
     wall = time.perf_counter() - t0
     executor = ("dask " + (dask.scheduler or f"LocalCluster({dask.workers})") if dask is not None
                 else ("serial" if workers == 1 else f"{workers} processes"))
     meta = {"scene": scenario, "env": env, "seeds": seeds if env else None, "controller": str(args.controller),
-            "fmi": fmi, "duration": duration, "executor": executor, "engine": engine, "wall_time_s": wall}
+            "fmi": fmi, "duration": duration, "executor": executor, "engine": engine, "avoidance": avoidance,
+            "wall_time_s": wall}
     with staged_dir(out) as stage:  # the old complete result or the new one, never a mix
         res = write_sweep(rows, axes, stage, plots=not getattr(args, "no_plots", False), meta=meta)
     res["files"] = [out / Path(f).name for f in res["files"]]
     n_cells = len(res["cells"])
     print(f"sweep: {n_cells} cell(s) x {len(rows) // max(n_cells, 1)} scene(s) = {len(rows)} runs "
-          f"({args.controller}, {executor}) in {wall:.1f} s")
+          f"({args.controller}, {avoidance} avoidance, {executor}) in {wall:.1f} s")
     print(format_cells(res["cells"], axes))
     print("files: " + ", ".join(str(p) for p in res["files"]))
     return 0
