@@ -200,9 +200,8 @@ static const cs_var *typed(cs_instance *in, const char *fn, unsigned vr, int typ
 #define MASK_GET (CS_INIT_MODE | CS_STEP_MODE | CS_TERMINATED | CS_ERROR_MODE)
 #define MASK_SET (CS_INSTANTIATED | CS_INIT_MODE | CS_STEP_MODE)
 
-/* Whether v may be set now (else logs and returns 0). */
-/* The element's name is formatted only for a message (formatting it for every value set cost
- * more than the rest of the call). */
+/* Whether v may be set now (else logs and returns 0).  The element's name is formatted only for
+ * the message: formatting it for every value set cost more than the rest of the call. */
 static int settable(cs_instance *in, const char *fn, const cs_var *v, unsigned elem)
 {
     char nm[64];

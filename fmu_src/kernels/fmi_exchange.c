@@ -26,7 +26,6 @@ typedef struct sa_exchange {
     int fmi_version;            /* 2 or 3 */
     int failed;                 /* out: SA_X_* of the call that failed, SA_X_NONE */
     int status;                 /* out: the status that call returned */
-    int terminate;              /* out: FMI 3.0 doStep's terminateSimulation */
     void *instance;             /* fmi2Component / fmi3Instance */
     fmi2SetRealTYPE *set2;      /* FMI 2.0: the functions of the loaded library (else NULL) */
     fmi2DoStepTYPE *step2;
@@ -81,7 +80,6 @@ static int exchange3(sa_exchange *x, double t, double h)
             return fail(x, SA_X_SET, st);
     }
     st = (int)x->step3(x->instance, t, h, fmi3True, &event, &terminate, &early, &last);
-    x->terminate = terminate ? 1 : 0;
     if (st >= SA_X_ERROR)
         return fail(x, SA_X_STEP, st);
     if (terminate)
@@ -100,7 +98,6 @@ int softarm_exchange(sa_exchange *x, double t, double h)
 {
     x->failed = SA_X_NONE;
     x->status = 0;
-    x->terminate = 0;
     if (x->fmi_version == 2 && x->set2 && x->step2 && x->get2)
         return exchange2(x, t, h);
     if (x->fmi_version == 3 && x->set3 && x->step3 && x->get3)

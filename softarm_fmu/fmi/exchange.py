@@ -40,7 +40,7 @@ class _Struct(ctypes.Structure):
     """``sa_exchange`` of the kernel (the function pointers as addresses)."""
 
     _fields_ = [("fmi_version", ctypes.c_int), ("failed", ctypes.c_int), ("status", ctypes.c_int),
-                ("terminate", ctypes.c_int), ("instance", ctypes.c_void_p),
+                ("instance", ctypes.c_void_p),
                 ("set2", ctypes.c_void_p), ("step2", ctypes.c_void_p), ("get2", ctypes.c_void_p),
                 ("set3", ctypes.c_void_p), ("step3", ctypes.c_void_p), ("get3", ctypes.c_void_p),
                 ("vr_in", _U), ("nvr_in", ctypes.c_size_t), ("in_", _D), ("nval_in", ctypes.c_size_t),
@@ -73,7 +73,9 @@ _status: dict[str, str] = {}
 
 
 @functools.lru_cache(maxsize=1)
-def _cdll() -> Any:
+def library() -> Any:
+    """The loaded kernel (built if needed: ``softarm_exchange``, ``softarm_pair_run``), or ``None``
+    (see :func:`status`)."""
     from ..kernel_build import build
     from ..resources import fmi_headers_dir
 
@@ -90,15 +92,6 @@ def _cdll() -> Any:
     pair.argtypes = [ctypes.POINTER(_PairStruct), ctypes.c_long]
     _status["reason"] = f"loaded {path}"
     return lib
-
-
-def library() -> Any:
-    """``softarm_exchange`` of the loaded kernel (built if needed), or ``None`` (see :func:`status`)."""
-    lib = _cdll()
-    return None if lib is None else lib.softarm_exchange
-
-
-library.cache_clear = _cdll.cache_clear  # type: ignore[attr-defined]
 
 
 def status() -> str:
@@ -135,7 +128,8 @@ class Exchange:
             raise ParameterError(f"the writer and the reader of an exchange must belong to its instance "
                                  f"{inst.fmu.path.name!r}")
         self.inst, self.writer, self.reader = inst, writer, reader
-        fn = library() if kernel else None
+        lib = library() if kernel else None
+        fn = None if lib is None else lib.softarm_exchange
         self.compiled = fn is not None
         self._fn = fn
         #: ``step(t, h)``: set the writer's values, step from ``t`` by ``h``, read the reader's values.
@@ -173,7 +167,7 @@ class Exchange:
         if x.failed == X_SET:
             raise self.writer.error(inst.set_name, x.status)
         if x.failed in (X_STEP, X_TERMINATE):
-            raise inst.step_error(t, h, x.status, x.failed == X_TERMINATE)
+            raise inst.step_error(t, h, x.status)
         if x.failed == X_GET:
             raise self.reader.error(inst.get_name, x.status)
         raise RuntimeError(f"the exchange kernel has no functions of FMI {x.fmi_version}")  # pragma: no cover
@@ -218,7 +212,7 @@ class PairLoop:
                  int_refs: Any, bool_refs: Any, n_steps: int, dt: float, stop_flag: int | None, hold: int) -> None:
         import numpy as np
 
-        lib = _cdll()
+        lib = library()
         if lib is None or not (plant.compiled and ctrl.compiled):
             raise ParameterError(f"the compiled pair loop needs the exchange kernel ({status()}) and "
                                  "two compiled exchanges")
@@ -316,5 +310,5 @@ class PairLoop:
             self.plant._raise(t, self.dt)
         if rc in (P_INT, P_BOOL):
             refs = self.int_refs if rc == P_INT else self.bool_refs
-            raise self.ctrl.inst._error(f"{self._getters[rc - P_INT]}({[r.name for r in refs]})", self._x.status)
+            raise self.ctrl.inst.call_error(self._getters[rc - P_INT], refs, self._x.status)
         raise RuntimeError(f"the pair loop kernel refused its set-up (code {rc})")  # pragma: no cover

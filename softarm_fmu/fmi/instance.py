@@ -108,9 +108,14 @@ class FMUInstance:
         """One communication step from ``t`` of length ``h``; an error status raises :class:`FMUError`."""
         raise NotImplementedError  # pragma: no cover
 
-    def step_error(self, t: float, h: float, status: int, terminate: bool) -> FMUError:
-        """The error :meth:`do_step` raises for ``status`` (FMI 3.0: or ``terminateSimulation``)."""
+    def step_error(self, t: float, h: float, status: int) -> FMUError:
+        """The error :meth:`do_step` raises for ``status`` (FMI 3.0: a status below Error means
+        the FMU asked to terminate)."""
         raise NotImplementedError  # pragma: no cover
+
+    def call_error(self, fname: str, refs: Sequence["VarRef"], status: int) -> FMUError:
+        """The :class:`FMUError` of the transfer call ``fname`` of the variables ``refs`` returning ``status``."""
+        return self._error(f"{fname}({[r.name for r in refs]})", status)
 
     def exchange(self, writer: Float64Writer, reader: Float64Reader) -> "Exchange":
         """One communication step in one call: ``writer.write()``, :meth:`do_step`, ``reader.read()``
@@ -293,9 +298,9 @@ class FMU2Instance(FMUInstance):
         """``fmi2DoStep``; a status worse than Warning raises :class:`FMUError`."""
         st = self._step(self.component, t, h, 1)
         if st >= ERROR_STATUS:
-            raise self.step_error(t, h, st, False)
+            raise self.step_error(t, h, st)
 
-    def step_error(self, t: float, h: float, status: int, terminate: bool) -> FMUError:
+    def step_error(self, t: float, h: float, status: int) -> FMUError:
         """The :class:`FMUError` of ``fmi2DoStep(t, h)`` returning ``status``."""
         return self._error(f"fmi2DoStep(t={t:.6g}, h={h:.6g})", status)
 
@@ -346,11 +351,11 @@ class FMU3Instance(FMUInstance):
         """``fmi3DoStep``; an error status, or the FMU asking to terminate, raises :class:`FMUError`."""
         st = self._step(self.component, t, h, True, *self._step_refs)
         if st >= ERROR_STATUS or self._term.value:
-            raise self.step_error(t, h, st, bool(self._term.value))
+            raise self.step_error(t, h, st)
 
-    def step_error(self, t: float, h: float, status: int, terminate: bool) -> FMUError:
-        """The :class:`FMUError` of ``fmi3DoStep(t, h)`` returning ``status`` (an error status, or
-        ``terminateSimulation`` set: ``terminate``)."""
+    def step_error(self, t: float, h: float, status: int) -> FMUError:
+        """The :class:`FMUError` of ``fmi3DoStep(t, h)`` returning ``status``: an error status, or
+        below it ``terminateSimulation`` set."""
         if status >= ERROR_STATUS:
             return self._error(f"fmi3DoStep(t={t:.6g}, h={h:.6g})", status)
         return self._error(f"fmi3DoStep(t={t:.6g}) asked to terminate", status)

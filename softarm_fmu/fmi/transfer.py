@@ -53,7 +53,7 @@ class _Transfer:
 
     def error(self, fname: str, status: int) -> "FMUError":
         """The :class:`~softarm_fmu.errors.FMUError` of this transfer's call ``fname`` returning ``status``."""
-        return self.inst._error(f"{fname}({[r.name for r in self.refs]})", status)
+        return self.inst.call_error(fname, self.refs, status)
 
 
 class Float64Reader(_Transfer):

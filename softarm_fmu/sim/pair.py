@@ -185,7 +185,7 @@ class _Typed:
         args = (self.inst.component, vrs, nvr, buf) + ((nval,) if self.inst.fmi_version == 3 else ())
         st = self.fns[k](*args)
         if st >= 3:
-            raise self.inst._error(f"{self.names[k]}({[r.name for r in refs]})", st)
+            raise self.inst.call_error(self.names[k], refs, st)
 
     def set_int(self, ref: Any, values: Sequence[int]) -> None:
         buf = (self.int_t * ref.size)(*[int(x) for x in values])
@@ -204,7 +204,7 @@ class _Typed:
         def get() -> Any:
             st = fn(comp, vrs, nvr, buf, *extra)
             if st >= 3:
-                raise self.inst._error(f"{name}({[r.name for r in refs]})", st)
+                raise self.inst.call_error(name, refs, st)
             return buf
         return get
 
@@ -368,6 +368,9 @@ class NavFMUController:
 
 #: Steps per call of the compiled loop: the progress bar moves and Ctrl-C is served between calls.
 CHUNK = 512
+#: SoftArmNav's Int32 and Boolean outputs the compiled loop records each step, in its flags row.
+_FLAGS_INT, _FLAGS_BOOL = ("goal_index",), ("done", "sensed")
+_GOAL_INDEX, _DONE, _SENSED = 0, 1, 2
 
 
 def _offsets(refs: Sequence[Any]) -> dict[str, tuple[int, int]]:
@@ -420,9 +423,9 @@ def compiled_loop(inst: FMUInstance, ctrl: "NavFMUController", names: Sequence[s
     cfp = [i for n in ctrl.inputs for i in range(*p_off[n])]
     pfc = list(range(*c_off["q_cmd"]))
     f = ctrl.fmu
-    pl = exchange.PairLoop(inst.exchange(wr, rd), ctrl.exchange, cfp, pfc, [f.variable("goal_index")],
-                           [f.variable("done"), f.variable("sensed")], n_steps, dt,
-                           1 if stop_when_done else None, int(round(hold_s / dt)))
+    pl = exchange.PairLoop(inst.exchange(wr, rd), ctrl.exchange, cfp, pfc, [f.variable(n) for n in _FLAGS_INT],
+                           [f.variable(n) for n in _FLAGS_BOOL], n_steps, dt,
+                           _DONE if stop_when_done else None, int(round(hold_s / dt)))
     rc, err = exchange.P_NONE, None
     try:
         while not pl.finished:
@@ -437,13 +440,10 @@ def compiled_loop(inst: FMUInstance, ctrl: "NavFMUController", names: Sequence[s
         if err is not exc:
             err.__cause__ = exc
     except BaseException:  # Ctrl-C between two calls: what was made is recorded
-        _scatter(pl, ctrl, rec, names, p_off, c_off, pl.k, pl.k)
+        _scatter(pl, ctrl, rec, names, p_off, c_off)
         raise
     k = pl.k
-    # steps 0 .. k - 1 were made; of step k (a failure) the controller's part when it succeeded
-    ctrl_made = k + 1 if rc == exchange.P_NONFINITE or (err is not None and pl.ctrl_step_made) else k
-    _scatter(pl, ctrl, rec, names, p_off, c_off, k, ctrl_made, telemetry_of_failed=err is not None and
-             pl.ctrl_step_made)
+    _scatter(pl, ctrl, rec, names, p_off, c_off)
     if rc == exchange.P_NONFINITE:
         raise _nonfinite_setpoint(rec.channels[INPUT][k], k * dt)
     if err is not None:
@@ -454,26 +454,34 @@ def compiled_loop(inst: FMUInstance, ctrl: "NavFMUController", names: Sequence[s
 
 
 def _scatter(pl: Any, ctrl: "NavFMUController", rec: Any, names: Sequence[str], p_off: dict[str, tuple[int, int]],
-             c_off: dict[str, tuple[int, int]], k: int, ctrl_made: int, telemetry_of_failed: bool = False) -> None:
-    """Copy the loop's rows into the recording as the master's loop writes them: samples 0..k,
-    ``q_cmd`` of the controller steps made (``ctrl_made``), their telemetry (the failed step's
-    only when its plant step failed: ``telemetry_of_failed``); the controller's ``done`` and
-    goal times."""
+             c_off: dict[str, tuple[int, int]]) -> None:
+    """Copy the loop's rows into the recording as the master's loop writes them, and set the
+    controller's ``done`` and goal times.
+
+    Steps ``0 .. k - 1`` (``k = pl.k``) were made: samples ``0 .. k``, their ``q_cmd`` and
+    telemetry.  When the loop stopped at step ``k`` after the controller's step there
+    (``pl.ctrl_step_made``), that step's ``q_cmd`` too, and its telemetry if it was the
+    plant's call that failed (the master records the telemetry before stepping the plant,
+    after checking the set-point).
+    """
+    from ..fmi.exchange import P_PLANT
+
     P, C, F = pl.plant_rows, pl.ctrl_rows, pl.flag_rows
+    k = pl.k
+    m = k + 1 if pl.ctrl_step_made else k
+    t = k + 1 if pl.last == P_PLANT else k
     rec.t[: k + 1] = np.arange(k + 1) * pl.dt
     for n in names:
         a, b = p_off[n]
         ch = rec.channels[n]
         ch[1: k + 1] = P[1: k + 1, a:b].reshape((k,) + ch.shape[1:])
     rec.n = k + 1
-    m = ctrl_made
     a, b = c_off["q_cmd"]
     rec.channels["q_cmd"][:m] = C[:m, a:b]
-    t = k + 1 if telemetry_of_failed else min(m, k)
-    sensed = F[:t, 2].astype(bool)
+    sensed = F[:t, _SENSED].astype(bool)
     a, b = c_off["xdot"]
     rec.channels["xdot"][:t] = C[:t, a:b]
-    rec.channels["goal_index"][:t] = F[:t, 0]
+    rec.channels["goal_index"][:t] = F[:t, _GOAL_INDEX]
     a, b = c_off["r_o"]
     rec.channels["r_o"][:t][sensed] = C[:t, a:b][sensed]
     if ctrl.avoidance == "body":
@@ -484,7 +492,7 @@ def _scatter(pl: Any, ctrl: "NavFMUController", rec: Any, names: Sequence[str], 
         rec.channels["body_s"][:t][has] = C[:t, s_a][has]
     ctrl._k = m
     if m:  # the goal times the controller's last step read
-        ctrl.done = bool(F[m - 1, 1])
+        ctrl.done = bool(F[m - 1, _DONE])
         ctrl.goals_reached_at = [float(x) if x >= 0 else None for x in ctrl._gt[: ctrl.n_goals]]
 
 
