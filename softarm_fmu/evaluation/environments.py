@@ -370,6 +370,13 @@ def _polytope_gap_bounds(a: Any, b: Any) -> tuple[float, float]:
     return sep - _extent(a, nx, ny, nz) - _extent(b, nx, ny, nz), best
 
 
+def _uniform(rng: np.random.Generator, low: float, high: float) -> float:
+    """``rng.uniform(low, high)``, the same number from the same draw (numpy computes
+    ``low + (high - low) * rng.random()``), without its argument broadcasting: 0.6 against 4 us,
+    and the samplers draw ~100 a scene."""
+    return low + (high - low) * rng.random()
+
+
 def _facing(psi: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
     """In-plane axes (u horizontal, v = e_z) of a vertical plate whose normal is at ``psi + yaw``."""
     n = np.array([math.cos(psi + yaw), math.sin(psi + yaw), 0.0])
@@ -393,23 +400,23 @@ def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray,
     lat = _lateral(psi)
     if kind is None:
         kind = spec.kinds[int(rng.integers(len(spec.kinds)))]
-    s = rng.uniform(*spec.along)
+    s = _uniform(rng, *spec.along)
     on_path = tip0 + s * (goal - tip0) + rng.normal(0.0, spec.lateral_sigma) * lat
     if kind == "wall":
-        u, v = _facing(psi, rng.uniform(-spec.yaw, spec.yaw))
-        w = rng.uniform(*spec.wall_width)
+        u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
+        w = _uniform(rng, *spec.wall_width)
         c = np.array([on_path[0], on_path[1], 0.5 * spec.wall_top])
         return Rectangle(c, u, v, np.array([w, spec.wall_top])), kind
     if kind == "plate":
-        u, v = _facing(psi, rng.uniform(-spec.yaw, spec.yaw))
-        w = rng.uniform(*spec.plate_width)
-        h = rng.uniform(*spec.plate_height)
-        lower = on_path[2] - rng.uniform(*spec.plate_dip)
+        u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
+        w = _uniform(rng, *spec.plate_width)
+        h = _uniform(rng, *spec.plate_height)
+        lower = on_path[2] - _uniform(rng, *spec.plate_dip)
         c = np.array([on_path[0], on_path[1], lower + 0.5 * h])
         return Rectangle(c, u, v, np.array([w, h])), kind
     if kind == "sphere":
-        rad = rng.uniform(*spec.sphere_radius)
-        c = on_path + np.array([0.0, 0.0, rng.uniform(*spec.sphere_lift) * rad])
+        rad = _uniform(rng, *spec.sphere_radius)
+        c = on_path + np.array([0.0, 0.0, _uniform(rng, *spec.sphere_lift) * rad])
         return Sphere(c, float(rad)), kind
     raise ParameterError(f"obstacle kind {kind!r}: expected 'wall', 'plate' or 'sphere'")
 
@@ -421,41 +428,41 @@ def _body_obstacle(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, g
     if kind in ("wall", "plate", "sphere"):
         return _paper_obstacle(rng, spec, tip0, goal, psi, kind=kind)  # type: ignore[arg-type]
     lat = _lateral(psi)
-    s = rng.uniform(*spec.along)
+    s = _uniform(rng, *spec.along)
     on_path = tip0 + s * (goal - tip0) + rng.normal(0.0, spec.lateral_sigma) * lat
     zp = float(on_path[2])
     if kind == "float_sphere":
-        c = on_path + np.array([0.0, 0.0, rng.uniform(*spec.float_vertical)])
-        return Sphere(c, float(rng.uniform(*spec.float_radius))), kind
+        c = on_path + np.array([0.0, 0.0, _uniform(rng, *spec.float_vertical)])
+        return Sphere(c, float(_uniform(rng, *spec.float_radius))), kind
     if kind == "float_plate":
-        u, v = _facing(psi, rng.uniform(-spec.yaw, spec.yaw))
-        c = on_path + np.array([0.0, 0.0, rng.uniform(*spec.float_vertical)])
-        return Rectangle(c, u, v, np.array([rng.uniform(*spec.float_plate[0]),
-                                            rng.uniform(*spec.float_plate[1])])), kind
+        u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
+        c = on_path + np.array([0.0, 0.0, _uniform(rng, *spec.float_vertical)])
+        return Rectangle(c, u, v, np.array([_uniform(rng, *spec.float_plate[0]),
+                                            _uniform(rng, *spec.float_plate[1])])), kind
     if kind == "low_sphere":
-        rad = float(rng.uniform(*spec.low_radius))
+        rad = float(_uniform(rng, *spec.low_radius))
         # top between 5 mm + r below the path and half the path height below it
-        depth = rng.uniform(spec.low_depth[0] + r, max(spec.low_depth[1] * zp, spec.low_depth[0] + r))
+        depth = _uniform(rng, spec.low_depth[0] + r, max(spec.low_depth[1] * zp, spec.low_depth[0] + r))
         cz = zp - depth - rad
         if cz < rad:
             return None
         return Sphere(np.array([on_path[0], on_path[1], cz]), rad), kind
     if kind == "floor_box":
-        h = min(rng.uniform(*spec.box_height), zp - r - GOAL_MARGIN)
+        h = min(_uniform(rng, *spec.box_height), zp - r - GOAL_MARGIN)
         if h <= 0.005:
             return None
-        sx, sy = rng.uniform(*spec.box_side), rng.uniform(*spec.box_side)
+        sx, sy = _uniform(rng, *spec.box_side), _uniform(rng, *spec.box_side)
         return Box(np.array([on_path[0], on_path[1], 0.5 * h]), np.array([sx, sy, h])), kind
     if kind == "curtain":
-        u, v = _facing(psi, rng.uniform(-spec.yaw, spec.yaw))
-        w = rng.uniform(*spec.curtain_width)
-        lower = zp - rng.uniform(*spec.curtain_dip)
+        u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
+        w = _uniform(rng, *spec.curtain_width)
+        lower = zp - _uniform(rng, *spec.curtain_dip)
         c = np.array([on_path[0], on_path[1], 0.5 * (lower + spec.wall_top)])
         return Rectangle(c, u, v, np.array([w, spec.wall_top - lower])), kind
     if kind == "fence":
-        u, v = _facing(psi, rng.uniform(-spec.yaw, spec.yaw))
-        w = rng.uniform(*spec.fence_width)
-        h = rng.uniform(*spec.fence_height) * zp
+        u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
+        w = _uniform(rng, *spec.fence_width)
+        h = _uniform(rng, *spec.fence_height) * zp
         return Rectangle(np.array([on_path[0], on_path[1], 0.5 * h]), u, v, np.array([w, h])), kind
     raise ParameterError(f"obstacle kind {kind!r}: expected one of {list(ALL_KINDS)}")
 
@@ -464,9 +471,9 @@ def _draw_goal(rng: np.random.Generator, spec: Any, tip0: np.ndarray,
                body0: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """Heading ``psi``, goal, and the points obstacles must keep clear of (goal, the column
     below it, the start body); draws ``psi``, the distance and the height, in that order."""
-    psi = rng.uniform(-math.pi, math.pi)
-    dist = rng.uniform(*spec.goal_distance)
-    hz = rng.uniform(*spec.goal_height)
+    psi = _uniform(rng, -math.pi, math.pi)
+    dist = _uniform(rng, *spec.goal_distance)
+    hz = _uniform(rng, *spec.goal_height)
     goal = np.array([tip0[0], tip0[1], 0.0]) + dist * np.array([math.cos(psi), math.sin(psi), 0.0]) \
         + np.array([0.0, 0.0, hz])
     column = np.column_stack([np.full(N_BODY, goal[0]), np.full(N_BODY, goal[1]),
@@ -534,26 +541,26 @@ def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, bod
 
 
 def _draw_clutter(rng: np.random.Generator, spec: ClutterSpec, tip0: np.ndarray) -> tuple[np.ndarray, list[Any], list[str]]:
-    psi = rng.uniform(-math.pi, math.pi)
-    dist = rng.uniform(*spec.goal_distance)
-    hz = rng.uniform(*spec.goal_height)
+    psi = _uniform(rng, -math.pi, math.pi)
+    dist = _uniform(rng, *spec.goal_distance)
+    hz = _uniform(rng, *spec.goal_height)
     d_hat = np.array([math.cos(psi), math.sin(psi), 0.0])
     goal = np.array([tip0[0], tip0[1], 0.0]) + dist * d_hat + np.array([0.0, 0.0, hz])
     lat = np.array([-d_hat[1], d_hat[0], 0.0])
     obstacles: list[Any] = []
     kinds: list[str] = []
     for _k in range(int(rng.integers(spec.n_obstacles[0], spec.n_obstacles[1] + 1))):
-        s = rng.uniform(*spec.along)
+        s = _uniform(rng, *spec.along)
         c = tip0 + s * (goal - tip0) + rng.normal(0.0, spec.lateral_sigma) * lat \
-            + np.array([0.0, 0.0, rng.uniform(*spec.vertical)])
-        if rng.uniform() < spec.p_sphere:
-            obstacles.append(Sphere(c, float(rng.uniform(*spec.sphere_radius))))
+            + np.array([0.0, 0.0, _uniform(rng, *spec.vertical)])
+        if rng.random() < spec.p_sphere:
+            obstacles.append(Sphere(c, float(_uniform(rng, *spec.sphere_radius))))
             kinds.append("sphere")
         else:
-            yaw = rng.uniform(-spec.rect_yaw, spec.rect_yaw)
+            yaw = _uniform(rng, -spec.rect_yaw, spec.rect_yaw)
             u, v = _facing(psi, yaw)
-            obstacles.append(Rectangle(c, u, v, np.array([rng.uniform(*spec.rect_width),
-                                                          rng.uniform(*spec.rect_height)])))
+            obstacles.append(Rectangle(c, u, v, np.array([_uniform(rng, *spec.rect_width),
+                                                          _uniform(rng, *spec.rect_height)])))
             kinds.append("plate")
     return goal, obstacles, kinds
 

@@ -51,11 +51,6 @@ def _vec3(x: ArrayLike, what: str) -> NDArray[np.float64]:
     return a
 
 
-def _norm(a: NDArray[np.float64]) -> float:
-    """``np.linalg.norm`` of a 1-D vector, the same number (``sqrt(a.dot(a))``, as numpy computes it)."""
-    return math.sqrt(float(a.dot(a)))
-
-
 def _points(points: ArrayLike) -> NDArray[np.float64]:
     """``points`` as a float array of shape ``(..., 3)``; a :class:`ParameterError` naming the shape otherwise."""
     p = np.asarray(points, dtype=float)
@@ -71,12 +66,10 @@ def norm3(x: ArrayLike, y: ArrayLike, z: ArrayLike) -> NDArray[np.float64]:
     return np.sqrt(x * x + y * y + z * z)
 
 
-def _cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``np.cross(a, b)`` of two 3-vectors: the same products and differences (each rounded once,
-    as numpy computes them), without numpy's general axis handling."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+def _dot3(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> float:
+    """``a.dot(b)`` of two 3-vectors given by their coordinates, the same number: the products
+    summed left to right, as numpy's (BLAS's) dot of three numbers does."""
+    return (ax * bx + ay * by) + az * bz
 
 
 class Obstacle:
@@ -330,28 +323,37 @@ class Rectangle(Obstacle):
     normal: NDArray[np.float64] = field(init=False)
 
     def __post_init__(self) -> None:
+        # the numpy construction (norms by ``sqrt(a.dot(a))``, ``u / |u|``, ``v - (v.u) u``,
+        # ``np.cross``) in scalar arithmetic: the same operations in the same order on each
+        # number (a 3-vector dot product is the left-to-right sum of its products), so the same
+        # values, at a quarter of the cost (the bench's sampler builds ~30 a scene)
         self.center = _vec3(self.center, "rectangle center")
         u = _vec3(self.u, "rectangle u")
         v = _vec3(self.v, "rectangle v")
-        nu = _norm(u)
-        for name, a, na in (("u", u, nu), ("v", v, _norm(v))):
+        ux, uy, uz = u.tolist()
+        vx, vy, vz = v.tolist()
+        nu = math.sqrt(_dot3(ux, uy, uz, ux, uy, uz))
+        for name, a, na in (("u", u, nu), ("v", v, math.sqrt(_dot3(vx, vy, vz, vx, vy, vz)))):
             if abs(na - 1.0) > 1e-3:
                 raise ParameterError(f"rectangle {name} must be a unit vector, got {a.tolist()} "
                                      f"(length {na:.6g})")
-        if abs(float(u @ v)) > 1e-3:
-            raise ParameterError(f"rectangle u and v must be perpendicular, got u.v = {float(u @ v):.6g}")
-        u = u / nu
-        v = v - (v @ u) * u
-        v = v / _norm(v)
-        self.u, self.v = u, v
+        uv = _dot3(ux, uy, uz, vx, vy, vz)
+        if abs(uv) > 1e-3:
+            raise ParameterError(f"rectangle u and v must be perpendicular, got u.v = {uv:.6g}")
+        ux, uy, uz = ux / nu, uy / nu, uz / nu
+        k = _dot3(vx, vy, vz, ux, uy, uz)
+        vx, vy, vz = vx - k * ux, vy - k * uy, vz - k * uz
+        nv = math.sqrt(_dot3(vx, vy, vz, vx, vy, vz))
+        vx, vy, vz = vx / nv, vy / nv, vz / nv
+        self.u, self.v = np.array([ux, uy, uz]), np.array([vx, vy, vz])
         s = np.asarray(self.size, dtype=float)
         sl = s.tolist() if s.shape == (2,) else []
         if len(sl) != 2 or not all(math.isfinite(x) and x > 0 for x in sl):
             raise ParameterError(f"rectangle size must be 2 positive numbers, got {self.size!r}")
         self.size = s
-        self.normal = _cross3(u, v)
+        self.normal = np.array([uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx])  # np.cross(u, v): each product and difference rounded once
         self._h = (0.5 * sl[0], 0.5 * sl[1])
-        self._cuv = (*self.center.tolist(), *u.tolist(), *v.tolist())
+        self._cuv = (*self.center.tolist(), ux, uy, uz, vx, vy, vz)
         self._rb = float(0.5 * np.hypot(*s))
 
     @property
