@@ -102,22 +102,24 @@ def test_creeping_below_1_mm_per_s_counts_as_stalled_and_above_does_not() -> Non
     assert M.stall_intervals(fast, dt, goals, np.zeros(len(fast), int), 0.05) == []
 
 
+@pytest.mark.parametrize("n_goals", [1, 2])
 @pytest.mark.parametrize("seed", range(8))
-def test_stall_intervals_are_the_runs_of_slow_far_samples(seed: int) -> None:
+def test_stall_intervals_are_the_runs_of_slow_far_samples(seed: int, n_goals: int) -> None:
     """Against the definition written as a loop: each maximal run of intervals that are slow
     (speed < v_min) and far (> r_gl from the current goal, while there is one); runs at the
-    start and at the end included."""
+    start and at the end included.  The same with the caller's speeds passed in."""
     rng = np.random.default_rng(seed)
     dt, n = 0.02, 400
     steps = np.where(rng.random(n - 1) < 0.5, 0.0, 0.001) * rng.random(n - 1)  # stops and moves
     x = np.zeros((n, 3))
     x[1:, 0] = np.cumsum(steps)
-    goals = np.array([[0.05, 0.0, 0.0], [0.1, 0.0, 0.0]])
-    gi = np.minimum(np.arange(n) // 150, 2)  # the second goal from sample 150, done from 300
+    goals = np.array([[0.05, 0.0, 0.0], [0.1, 0.0, 0.0]])[:n_goals]
+    # the second goal (if any) from sample 150, all done from 150 n_goals
+    gi = np.minimum(np.arange(n) // 150, n_goals)
     speed = np.linalg.norm(np.diff(x, axis=0), axis=1) / dt
     want, k = [], 0
-    flag = [bool(speed[i] < M.STALL_SPEED_M_S and gi[i] < 2
-                 and np.linalg.norm(x[i] - goals[min(gi[i], 1)]) > 0.01) for i in range(n - 1)]
+    flag = [bool(speed[i] < M.STALL_SPEED_M_S and gi[i] < n_goals
+                 and np.linalg.norm(x[i] - goals[min(gi[i], n_goals - 1)]) > 0.01) for i in range(n - 1)]
     while k < n - 1:
         if flag[k]:
             j = k
@@ -127,7 +129,9 @@ def test_stall_intervals_are_the_runs_of_slow_far_samples(seed: int) -> None:
             k = j
         else:
             k += 1
+    assert want  # the case has stalls to find
     assert M.stall_intervals(x, dt, goals, gi, 0.01) == want
+    assert M.stall_intervals(x, dt, goals, gi, 0.01, speed=M.tip_speed(x, dt)) == want
 
 
 def test_current_goal_index_from_reach_times() -> None:

@@ -168,6 +168,7 @@ def stall_intervals(
     goal_index: np.ndarray,
     r_gl: float,
     v_min: float = STALL_SPEED_M_S,
+    speed: np.ndarray | None = None,
 ) -> list[tuple[float, float]]:
     """Time intervals in which the tip is slower than ``v_min`` and farther than ``r_gl``
     from its current goal.
@@ -175,7 +176,8 @@ def stall_intervals(
     Interval ``[t_k, t_{k+1}]`` qualifies when the speed on it is below ``v_min``
     and the tip at ``t_k`` is farther than ``r_gl`` from goal ``goal_index[k]``
     (never once all goals are done, ``goal_index >= len(goals)``).  Consecutive
-    qualifying intervals are merged.
+    qualifying intervals are merged.  ``speed``: :func:`tip_speed` of ``x`` if the caller
+    has it already.
 
     Returns
     -------
@@ -187,9 +189,10 @@ def stall_intervals(
     goals = np.asarray(goals, dtype=float).reshape(-1, 3)
     gi = np.asarray(goal_index[: len(x) - 1])
     active = (gi >= 0) & (gi < len(goals))
-    gpos = goals[np.clip(gi, 0, len(goals) - 1)]
+    # the current goal's position per sample (one goal: that goal, broadcast; the same differences)
+    gpos = goals[0] if len(goals) == 1 else goals[np.minimum(np.maximum(gi, 0), len(goals) - 1)]
     far = _row_norms(x[:-1] - gpos) > r_gl
-    slow = tip_speed(x, dt) < v_min
+    slow = (tip_speed(x, dt) if speed is None else speed) < v_min
     flag = slow & far & active
     # the runs of consecutive flags: where the padded flags step up, and where they step down
     edge = np.diff(np.concatenate(([0], flag.astype(np.int8), [0])))
@@ -208,7 +211,7 @@ def saturation_time(q_cmd: np.ndarray, dt: float, q_min: np.ndarray, q_max: np.n
         u = u[sent]
     out = (u < np.asarray(q_min)[None, :]) | (u > np.asarray(q_max)[None, :])
     total = float(np.count_nonzero(np.any(out, axis=1)) * dt)
-    per = [float(c * dt) for c in np.count_nonzero(out, axis=0)]
+    per = [c * dt for c in np.count_nonzero(out, axis=0).tolist()]  # int * float: the float product
     return total, per
 
 
@@ -455,7 +458,10 @@ def compute_metrics(
     gi = np.asarray(getattr(rec, "goal_index", np.full(n, -1)), dtype=np.int64)
     if gi.shape != (n,) or np.any(gi[: max(n - 1, 0)] < 0):
         gi = current_goal_index(n, dt, reached)
-    stalls = stall_intervals(x, dt, goals, gi, r_gl) if n else []
+    # the tip's steps once, for the stalls, the speeds and the path length
+    steps_m = _row_norms(np.diff(x, axis=0)) if n > 1 else np.zeros(0)
+    speed = steps_m / dt
+    stalls = stall_intervals(x, dt, goals, gi, r_gl, speed=speed) if n else []
     long_stalls = [(a, b) for a, b in stalls if b - a >= STALL_TIME_S - 1e-9]
     stalled = bool(long_stalls)
 
@@ -487,7 +493,6 @@ def compute_metrics(
     length = np.asarray(rec.length, dtype=float)
     lmin = float(np.min(length)) if n else None
     lmax = float(np.max(length)) if n else None
-    speed = tip_speed(x, dt) if n > 1 else np.zeros(0)
     n_steps = int(steps if steps is not None else max(n - 1, 0))
 
     m: dict[str, Any] = {
@@ -502,7 +507,7 @@ def compute_metrics(
         "final_error_m": _num(final_error),
         "min_tip_clearance_m": _num(tip_clear),
         "min_body_clearance_m": _num(body_clear),
-        "path_length_m": path_length(x),
+        "path_length_m": float(np.sum(steps_m)) if n > 1 else 0.0,  # path_length(x)
         "jerk_integral": jerk_integral(x, dt),
         "length_min_m": _num(lmin),
         "length_max_m": _num(lmax),
