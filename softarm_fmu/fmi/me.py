@@ -199,8 +199,12 @@ class MEInstance:
                 self._m.terminate()
             except Exception:
                 pass
+        # the FMI call, then the library unloaded once: FMPy's freeInstance() unloads it too, so
+        # freeInstance() and freeLibrary() would close the handle twice (and with it the handle
+        # of anyone else who has the library open: the FMU file's shared library)
         try:
-            self._m.freeInstance()
+            if self._m.component is not None:
+                getattr(self._m, f"fmi{self.version}FreeInstance")(self._m.component)
         except Exception:
             pass
         try:
