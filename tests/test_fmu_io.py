@@ -11,6 +11,7 @@ import pytest
 
 from softarm_fmu.errors import FMUError, ParameterError
 from softarm_fmu.fmi import load_fmu, parse_element_name
+from softarm_fmu.fmi.description import FMUFile
 from softarm_fmu.variables import Q_START_DEFAULT, VARIABLES
 
 OUTPUTS = ["q", "x_tip", "J", "kappa", "length", "body"]
@@ -220,3 +221,98 @@ def test_log_messages_go_to_their_own_instance(fmu_paths) -> None:
         good.do_step(0.0, 0.02)
         assert any(s >= 3 for s, _, _ in bad.messages)
         assert not any(s >= 3 for s, _, _ in good.messages)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_set_float64_many_sets_what_set_float64_sets_one_by_one(fmu_paths, version: int) -> None:
+    f = load_fmu(fmu_paths[version])
+    values = {"tau": [0.1, 0.2, 0.0, 0.05, 0.3, 0.01], "r": 0.02, "rate_max": 7.0}
+    got = []
+    for many in (False, True):
+        with f.instantiate("many") as inst:
+            if many:
+                inst.set_float64_many(values)
+            else:
+                for k, v in values.items():
+                    inst.set_float64(k, v)
+            inst.enter_initialization(0.0, 1.0)
+            inst.exit_initialization()
+            got.append({k: inst.get_float64(k).copy() for k in values})
+    for k in values:
+        np.testing.assert_array_equal(got[0][k], got[1][k])
+    np.testing.assert_array_equal(got[1]["rate_max"], np.full(6, 7.0))  # the scalar broadcast
+
+
+def test_set_float64_many_refuses_a_wrong_size_before_setting_anything(fmu_paths) -> None:
+    f = load_fmu(fmu_paths[2])
+    with f.instantiate("many-bad") as inst:
+        with pytest.raises(ParameterError, match="'tau' has 6 elements, got 2 values"):
+            inst.set_float64_many({"r": 0.03, "tau": [0.0, 0.0]})
+        with pytest.raises(KeyError, match="nonexistent"):
+            inst.set_float64_many({"r": 0.03, "nonexistent": 1.0})
+        inst.enter_initialization(0.0, 1.0)
+        inst.exit_initialization()
+        np.testing.assert_array_equal(inst.get_float64("r").reshape(-1), f.variable("r").start)  # not set
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_instances_sharing_the_library_are_independent(fmu_paths, version: int) -> None:
+    """The instances after an FMU file's first share one loaded library; freeing any of them,
+    the first (FMPy's, which unloads its own handle) included, leaves the others running, each
+    with its own state (the tip path of its own set-point, as a fresh instance computes it)."""
+    f = FMUFile(fmu_paths[version])  # not load_fmu's cached one: its first instance is made here
+
+    def run(inst, q_cmd, steps, k0=0):
+        w, rd = inst.writer(["q_cmd"]), inst.reader(["x_tip"])
+        for k in range(k0, k0 + steps):
+            w["q_cmd"][:] = q_cmd
+            w.write()
+            inst.do_step(k * 0.02, 0.02)
+        return rd.read().copy()
+
+    def started(name):
+        inst = f.instantiate(name)
+        inst.enter_initialization(0.0, 10.0)
+        inst.exit_initialization()
+        return inst
+
+    other = Q_CMD.copy()
+    other[0] = -0.05
+    first, second, third = started("first"), started("second"), started("third")
+    assert f.shared_library() is f.shared_library() and second._slave is third._slave is f.shared_library()
+    assert first._slave is not f.shared_library()
+    a = run(second, Q_CMD, 20)
+    first.free()  # unloads FMPy's handle only
+    b = run(third, other, 20)
+    second.free()
+    c = run(third, other, 20, k0=20)
+    third.free()
+    with started("fresh") as fresh:  # references: each set-point from the start, alone
+        ref_a = run(fresh, Q_CMD, 20)
+    with started("fresh-other") as fresh:
+        ref_b = run(fresh, other, 20)
+        ref_c = run(fresh, other, 20, k0=20)
+    np.testing.assert_array_equal(a, ref_a)
+    np.testing.assert_array_equal(b, ref_b)
+    np.testing.assert_array_equal(c, ref_c)
+    assert not np.array_equal(a, b)
+
+
+def test_model_exchange_instances_unload_only_their_own_handle(fmu_paths) -> None:
+    """A Model Exchange instance (FMPy's model) of the same FMU file opens the library and closes
+    it once: the co-simulation instances sharing it keep running (it was closed twice before, which
+    unloaded the library under them: a crash at the next instantiation)."""
+    from softarm_fmu.fmi.me import MEInstance
+
+    f = FMUFile(fmu_paths[2])
+    f.instantiate("first").free()
+    with f.instantiate("shared") as inst:
+        for _ in range(3):
+            MEInstance(f).free()
+        inst.enter_initialization(0.0, 1.0)
+        inst.exit_initialization()
+        inst.do_step(0.0, 0.02)
+    with f.instantiate("after") as inst:  # the shared library still loaded and working
+        inst.enter_initialization(0.0, 1.0)
+        inst.exit_initialization()
+        np.testing.assert_array_equal(inst.get_float64("q"), Q_START_DEFAULT)

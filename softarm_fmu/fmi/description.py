@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
@@ -130,6 +130,7 @@ class FMUFile:
         #: The library FMPy loaded for the first instance and its FMI functions' ctypes prototypes
         #: (name -> (argtypes, restype)), reused by later instances (:class:`softarm_fmu.fmi.instance._Library`).
         self._prototypes: tuple[str, dict[str, tuple[object, object]]] | None = None
+        self._library: Any = None
 
     @property
     def model_identifier(self) -> str:
@@ -216,6 +217,27 @@ class FMUFile:
         from .instance import instantiate
 
         return instantiate(self, instance_name, logging_on)
+
+    def shared_library(self) -> Any:
+        """The library of the instances after the first, loaded and bound once
+        (:class:`softarm_fmu.fmi.instance._Library`); unloaded when this object is collected,
+        which its instances prevent while they exist (each holds its FMU file)."""
+        if self._library is None:
+            if self._prototypes is None:
+                raise FMUError(f"FMU {self.path.name!r}: the shared library is made after a first instance")
+            from .instance import _Library
+
+            self._library = _Library(*self._prototypes)
+        return self._library
+
+    def __del__(self) -> None:
+        lib = getattr(self, "_library", None)
+        if lib is not None:
+            self._library = None
+            try:
+                lib.freeLibrary()
+            except Exception:  # at interpreter exit fmpy may be gone; the process unloads it anyway
+                pass
 
 
 _LOADED: dict[tuple[str, float, int], FMUFile] = {}

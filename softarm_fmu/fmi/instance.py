@@ -60,7 +60,7 @@ class FMUInstance:
         self._freed = False
         self.component: Any = None
         try:
-            self._slave = self._load(instance_name)
+            self._slave, self._owns_library = self._load(instance_name)
         except Exception as exc:
             fmu_log.unregister(self._env)
             raise FMUError(f"cannot load the binary of {fmu.path.name!r}: {exc}",
@@ -69,7 +69,8 @@ class FMUInstance:
         comp = self._instantiate(instance_name.encode("utf-8"), fmu.model_description.guid.encode("utf-8"),
                                  bool(logging_on))
         if not comp:
-            self._slave.freeLibrary()
+            if self._owns_library:
+                self._slave.freeLibrary()
             self._freed = True
             fmu_log.unregister(self._env)
             raise self._error(f"fmi{self.fmi_version}Instantiate", None)
@@ -81,9 +82,11 @@ class FMUInstance:
     def _slave_class(self) -> Any:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _load(self, instance_name: str) -> Any:
-        """The loaded library with its FMI functions: FMPy's slave for the first instance of the
-        FMU file, then :class:`_Library` with the prototypes FMPy gave them."""
+    def _load(self, instance_name: str) -> tuple[Any, bool]:
+        """The loaded library with its FMI functions, and whether this instance unloads it: FMPy's
+        slave for the first instance of the FMU file (unloaded with it), then the FMU file's one
+        :class:`_Library`, bound with the prototypes FMPy gave them and kept loaded while the
+        FMU file lives (:meth:`FMUFile.shared_library`)."""
         f = self.fmu
         if f._prototypes is None:
             md = f.model_description
@@ -91,8 +94,8 @@ class FMUInstance:
                                         modelIdentifier=f.model_identifier, instanceName=instance_name)
             f._prototypes = (str(slave.dll._name),
                              {n: (fn.argtypes, fn.restype) for n, fn in slave._functions.items()})
-            return slave
-        return _Library(*f._prototypes)
+            return slave, True
+        return f.shared_library(), False
 
     def _instantiate(self, name: bytes, token: bytes, logging_on: bool) -> Any:  # pragma: no cover
         raise NotImplementedError
@@ -173,6 +176,31 @@ class FMUInstance:
         w.values[:] = arr
         w.write()
 
+    def set_float64_many(self, values: Mapping[str, float | Sequence[float] | np.ndarray]) -> None:
+        """Set several whole Float64 variables in one FMI call, in the mapping's order (a scalar
+        is broadcast to all elements of its variable): what :meth:`set_float64` does for each,
+        without a transfer and a call per variable (the controller FMU has 30 parameters).
+
+        Raises
+        ------
+        VariableError, ParameterError
+            For an unknown or non-Float64 name, or a wrong number of values (named), before
+            anything is set.
+        """
+        names = list(values)
+        w = self.writer(names)  # each name checked
+        off = 0
+        for name, ref in zip(names, w.refs):
+            v = values[name]
+            arr = np.asarray(v, dtype=float).reshape(-1)
+            if np.ndim(v) == 0:
+                arr = np.broadcast_to(arr, (ref.size,))
+            if arr.size != ref.size:
+                raise ParameterError(f"{name!r} has {ref.size} elements, got {arr.size} values")
+            w.values[off:off + ref.size] = arr
+            off += ref.size
+        w.write()
+
     def set_parameters(self, params: Mapping[str, float | Sequence[float]]) -> None:
         """Set parameters by name before initialisation (see :meth:`FMUFile.resolve_parameters`).
 
@@ -181,8 +209,7 @@ class FMUInstance:
         ParameterError
             For an unknown name, an index out of range or a bad value (named in the message).
         """
-        for base, values in self.fmu.resolve_parameters(params).items():
-            self.set_float64(base, values)
+        self.set_float64_many(self.fmu.resolve_parameters(params))
 
     # ------------------------------------------------------------------ fast path
 
@@ -208,7 +235,7 @@ class FMUInstance:
         self._check(fn, self._f[fn](self.component))
 
     def free(self) -> None:
-        """Free the instance and unload the library (idempotent, never raises)."""
+        """Free the instance, and unload the library if it loaded its own (idempotent, never raises)."""
         if self._freed:
             return
         self._freed = True
@@ -218,7 +245,8 @@ class FMUInstance:
         finally:
             self.component = None
             try:
-                self._slave.freeLibrary()
+                if self._owns_library:
+                    self._slave.freeLibrary()
             finally:
                 fmu_log.unregister(self._env)
 
@@ -234,9 +262,13 @@ class _Library:
     bound with the prototypes FMPy gave them for the first instance (``argtypes``, ``restype``).
 
     FMPy's slave classes derive every prototype by introspecting their own methods each time
-    one is made, about 1.5 ms a slave: more than a bench run's co-simulation of the controller
-    FMU.  The library is loaded as FMPy loads it (from its folder, which is the working
-    directory while it loads) and unloaded by :meth:`freeLibrary`, as FMPy's slave is.
+    one is made, about 1.5 ms a slave, and loading the library and binding its functions costs
+    another 0.4 ms: together more than a bench run's co-simulation of the controller FMU.  So
+    the FMU file holds one of these for all its instances after the first
+    (:meth:`~softarm_fmu.fmi.description.FMUFile.shared_library`): the FMI standard has every
+    instance of a library independent, and ours keep no global state.  The library is loaded as
+    FMPy loads it (from its folder, which is the working directory while it loads) and unloaded
+    by :meth:`freeLibrary` when the FMU file is collected.
     """
 
     def __init__(self, path: str, prototypes: Mapping[str, tuple[Any, Any]]) -> None:

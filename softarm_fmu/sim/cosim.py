@@ -348,7 +348,7 @@ def simulate(
         inst = f.instantiate(instance_name)
         if plant_params:
             inst.set_parameters(plant_params)
-        inst.set_float64("q", q0)
+        inst.set_float64("q", q0)  # apart: a plant whose output q cannot be set is named as such
         inst.set_float64(INPUT, q0)
         inst.enter_initialization(0.0, n_steps * dt)
         inst.exit_initialization()

@@ -230,12 +230,14 @@ def _open_nav(fmu: FMUFile, params: Mapping[str, np.ndarray], name: str, t0: flo
     inst = fmu.instantiate(name)
     try:
         typed = _Typed(inst)
+        floats: dict[str, np.ndarray] = {}
         for k, values in params.items():
             ref = fmu.variable(k)
             if ref.type == "Int32":
                 typed.set_int(ref, values)
             else:
-                inst.set_float64(k, values)
+                floats[k] = values
+        inst.set_float64_many(floats)  # one call (after the sizes and counts they are checked against)
         inst.enter_initialization(t0)
         inst.exit_initialization()
     except BaseException:
