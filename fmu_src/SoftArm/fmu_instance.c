@@ -325,7 +325,11 @@ static sa_status update_deferred(sa_instance *in, const char *fn)
 
 static const sa_var *float64_var(sa_instance *in, unsigned vr, unsigned *elem)
 {
-    const sa_var *v = sa_var_containing(vr, elem);
+    const sa_var *v = in->last_var;
+    if (v && vr >= v->vr && vr - v->vr < v->size) /* the next element of the same array: no search */
+        *elem = vr - v->vr;
+    else
+        in->last_var = v = sa_var_containing(vr, elem);
     if (!v || v->type != SA_T_FLOAT64 || (vr == SOFTARM_VR_time && in->cfg.fmi_version < 3))
         return NULL;
     return v;

@@ -81,6 +81,8 @@ typedef struct {
     sa_snapshot s;
     sa_config cfg;
     sa_point pt;      /* the model at the current point (cache, see s.valid) */
+    const sa_var *last_var; /* the variable of the last Float64 value reference looked up (a hint:
+                               an array's elements come one after another) */
     sa_emit_fn emit;  /* NULL: no logging */
     void *host;       /* passed to emit */
     int log_events, log_warnings, log_errors;

@@ -63,15 +63,27 @@ void cs_element_name(const cs_var *v, unsigned elem, char *buf, size_t n)
 #define CS_ALIGN 16u
 static size_t align_up(size_t n) { return (n + (CS_ALIGN - 1u)) / CS_ALIGN * CS_ALIGN; }
 
-/* Layout of the block: header | f64 | i32 | b | data, each part 16-byte aligned. */
+/* Layout of the block: header | f64 | i32 | b | data | var_of, each part 16-byte aligned. */
 static size_t off_f64(size_t header) { return align_up(header); }
 static size_t off_i32(const cs_model *m, size_t header) { return off_f64(header) + align_up(m->n_float64 * sizeof(double)); }
 static size_t off_b(const cs_model *m, size_t header) { return off_i32(m, header) + align_up(m->n_int32 * sizeof(int)); }
 static size_t off_data(const cs_model *m, size_t header) { return off_b(m, header) + align_up(m->n_boolean * sizeof(int)); }
+static size_t off_var_of(const cs_model *m, size_t header) { return off_data(m, header) + align_up(m->data_size ? m->data_size : 1u); }
+
+/* One past the largest value reference of the model's storage (time included). */
+static unsigned vr_end(const cs_model *m)
+{
+    unsigned n = m->n_float64;
+    if (m->vr_int32_0 + m->n_int32 > n)
+        n = m->vr_int32_0 + m->n_int32;
+    if (m->vr_boolean0 + m->n_boolean > n)
+        n = m->vr_boolean0 + m->n_boolean;
+    return n;
+}
 
 size_t cs_alloc_size(const cs_model *m, size_t header_size)
 {
-    return off_data(m, header_size) + align_up(m->data_size ? m->data_size : 1u);
+    return off_var_of(m, header_size) + align_up(vr_end(m) * sizeof(unsigned));
 }
 
 void cs_instance_init(cs_instance *in, const cs_model *m, void *block, size_t header_size, int fmi_version,
@@ -84,6 +96,20 @@ void cs_instance_init(cs_instance *in, const cs_model *m, void *block, size_t he
     in->i32 = (int *)(void *)(base + off_i32(m, header_size));
     in->b = (int *)(void *)(base + off_b(m, header_size));
     in->data = base + off_data(m, header_size);
+    {
+        /* the variable of every value reference, 1-based (0: none), so that each value transferred
+         * finds its variable at once instead of by a search of the table */
+        unsigned *var_of = (unsigned *)(void *)(base + off_var_of(m, header_size));
+        size_t i;
+        unsigned e;
+        memset(var_of, 0, vr_end(m) * sizeof *var_of);
+        for (i = 0; i < m->n_vars; ++i)
+            for (e = 0; e < m->vars[i].size; ++e)
+                if (m->vars[i].vr + e < vr_end(m))
+                    var_of[m->vars[i].vr + e] = (unsigned)i + 1u;
+        in->var_of = var_of;
+        in->n_vr = vr_end(m);
+    }
     in->fmi_version = fmi_version;
     in->emit = emit;
     in->host = host;
@@ -185,7 +211,14 @@ cs_status cs_set_debug_logging(cs_instance *in, int on, size_t n, const char *co
 static const cs_var *typed(cs_instance *in, const char *fn, unsigned vr, int type, unsigned *elem)
 {
     static const char *const tn[] = {"Float64", "Int32", "Boolean"};
-    const cs_var *v = cs_var_containing(in->model, vr, elem);
+    const cs_var *v = NULL;
+    if (vr == in->model->vr_time) {
+        v = &TIME_VAR;
+        *elem = 0;
+    } else if (vr < in->n_vr && in->var_of[vr]) { /* cs_var_containing, from the instance's index */
+        v = &in->model->vars[in->var_of[vr] - 1u];
+        *elem = vr - v->vr;
+    }
     if (!v) {
         cs_fail(in, "%s: unknown value reference %u", fn, vr);
         return NULL;

@@ -91,6 +91,8 @@ struct cs_instance {
     int *i32;    /* index = vr - vr_int32_0 */
     int *b;      /* index = vr - vr_boolean0 */
     void *data;  /* the model's data_size bytes */
+    const unsigned *var_of; /* 1 + index in model->vars of the variable holding each vr (0: none) */
+    unsigned n_vr;          /* entries of var_of */
     cs_emit_fn emit;
     void *host;
     int log_warnings, log_errors;
@@ -103,7 +105,7 @@ size_t cs_alloc_size(const cs_model *m, size_t header_size);
 /* in lies in the zeroed block of cs_alloc_size(m, header_size) bytes starting at block. */
 void cs_instance_init(cs_instance *in, const cs_model *m, void *block, size_t header_size, int fmi_version,
                       const char *name, cs_emit_fn emit, void *host);
-/* Start values, mode Instantiated, time 0. */
+/* Start values, mode Instantiated, time 0 (var_of is made once, by cs_instance_init). */
 void cs_instance_reset(cs_instance *in);
 const char *cs_mode_name(unsigned mode);
 
