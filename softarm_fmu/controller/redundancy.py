@@ -103,24 +103,26 @@ def resolve(J: Sequence[Sequence[float]], s2: Sequence[float], xdot: Sequence[fl
     list of 6 float
         ``qdot = lambda z + S^2 J^T (J S^2 J^T)^-1 (xdot - lambda J z)``.
     """
-    J0, J1, J2 = J[0], J[1], J[2]
+    # Written out term by term on local names (no indexing, no generator): the same products and
+    # the same left-to-right sums as sum() of Python <= 3.11 (3.12's sum of floats is compensated,
+    # which would change the last bits).
+    (j00, j01, j02, j03, j04, j05), (j10, j11, j12, j13, j14, j15), (j20, j21, j22, j23, j24, j25) = J
+    z0, z1, z2, z3, z4, z5 = z
     # w = xdot - lam J z
-    w0 = xdot[0] - lam * (J0[0] * z[0] + J0[1] * z[1] + J0[2] * z[2] + J0[3] * z[3] + J0[4] * z[4] + J0[5] * z[5])
-    w1 = xdot[1] - lam * (J1[0] * z[0] + J1[1] * z[1] + J1[2] * z[2] + J1[3] * z[3] + J1[4] * z[4] + J1[5] * z[5])
-    w2 = xdot[2] - lam * (J2[0] * z[0] + J2[1] * z[1] + J2[2] * z[2] + J2[3] * z[3] + J2[4] * z[4] + J2[5] * z[5])
+    w0 = xdot[0] - lam * (j00 * z0 + j01 * z1 + j02 * z2 + j03 * z3 + j04 * z4 + j05 * z5)
+    w1 = xdot[1] - lam * (j10 * z0 + j11 * z1 + j12 * z2 + j13 * z3 + j14 * z4 + j15 * z5)
+    w2 = xdot[2] - lam * (j20 * z0 + j21 * z1 + j22 * z2 + j23 * z3 + j24 * z4 + j25 * z5)
     # B = J S^2 (3x6), M = B J^T (3x3 symmetric)
-    # written out term by term: the same left-to-right sums as sum() of Python <= 3.11 (3.12's sum
-    # of floats is compensated, which would change the last bits) and without its generator
     s0, s1, s2_, s3, s4, s5 = s2
-    B0 = [J0[0] * s0, J0[1] * s1, J0[2] * s2_, J0[3] * s3, J0[4] * s4, J0[5] * s5]
-    B1 = [J1[0] * s0, J1[1] * s1, J1[2] * s2_, J1[3] * s3, J1[4] * s4, J1[5] * s5]
-    B2 = [J2[0] * s0, J2[1] * s1, J2[2] * s2_, J2[3] * s3, J2[4] * s4, J2[5] * s5]
-    m00 = B0[0] * J0[0] + B0[1] * J0[1] + B0[2] * J0[2] + B0[3] * J0[3] + B0[4] * J0[4] + B0[5] * J0[5]
-    m01 = B0[0] * J1[0] + B0[1] * J1[1] + B0[2] * J1[2] + B0[3] * J1[3] + B0[4] * J1[4] + B0[5] * J1[5]
-    m02 = B0[0] * J2[0] + B0[1] * J2[1] + B0[2] * J2[2] + B0[3] * J2[3] + B0[4] * J2[4] + B0[5] * J2[5]
-    m11 = B1[0] * J1[0] + B1[1] * J1[1] + B1[2] * J1[2] + B1[3] * J1[3] + B1[4] * J1[4] + B1[5] * J1[5]
-    m12 = B1[0] * J2[0] + B1[1] * J2[1] + B1[2] * J2[2] + B1[3] * J2[3] + B1[4] * J2[4] + B1[5] * J2[5]
-    m22 = B2[0] * J2[0] + B2[1] * J2[1] + B2[2] * J2[2] + B2[3] * J2[3] + B2[4] * J2[4] + B2[5] * J2[5]
+    b00, b01, b02, b03, b04, b05 = j00 * s0, j01 * s1, j02 * s2_, j03 * s3, j04 * s4, j05 * s5
+    b10, b11, b12, b13, b14, b15 = j10 * s0, j11 * s1, j12 * s2_, j13 * s3, j14 * s4, j15 * s5
+    b20, b21, b22, b23, b24, b25 = j20 * s0, j21 * s1, j22 * s2_, j23 * s3, j24 * s4, j25 * s5
+    m00 = b00 * j00 + b01 * j01 + b02 * j02 + b03 * j03 + b04 * j04 + b05 * j05
+    m01 = b00 * j10 + b01 * j11 + b02 * j12 + b03 * j13 + b04 * j14 + b05 * j15
+    m02 = b00 * j20 + b01 * j21 + b02 * j22 + b03 * j23 + b04 * j24 + b05 * j25
+    m11 = b10 * j10 + b11 * j11 + b12 * j12 + b13 * j13 + b14 * j14 + b15 * j15
+    m12 = b10 * j20 + b11 * j21 + b12 * j22 + b13 * j23 + b14 * j24 + b15 * j25
+    m22 = b20 * j20 + b21 * j21 + b22 * j22 + b23 * j23 + b24 * j24 + b25 * j25
     c00 = m11 * m22 - m12 * m12
     c01 = m02 * m12 - m01 * m22
     c02 = m01 * m12 - m02 * m11
@@ -143,7 +145,10 @@ def resolve(J: Sequence[Sequence[float]], s2: Sequence[float], xdot: Sequence[fl
     y0 = (c00 * w0 + c01 * w1 + c02 * w2) * inv
     y1 = (c01 * w0 + c11 * w1 + c12 * w2) * inv
     y2 = (c02 * w0 + c12 * w1 + c22 * w2) * inv
-    return [lam * z[j] + B0[j] * y0 + B1[j] * y1 + B2[j] * y2 for j in range(6)]
+    # qdot_j = lam z_j + B0_j y0 + B1_j y1 + B2_j y2
+    return [lam * z0 + b00 * y0 + b10 * y1 + b20 * y2, lam * z1 + b01 * y0 + b11 * y1 + b21 * y2,
+            lam * z2 + b02 * y0 + b12 * y1 + b22 * y2, lam * z3 + b03 * y0 + b13 * y1 + b23 * y2,
+            lam * z4 + b04 * y0 + b14 * y1 + b24 * y2, lam * z5 + b05 * y0 + b15 * y1 + b25 * y2]
 
 
 def base_target(x_b: float, y_b: float, x_g: Sequence[float], l0: float,
