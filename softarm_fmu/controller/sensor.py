@@ -39,10 +39,13 @@ class Sensor:
             raise ParameterError(f"sensor range r_l must be a positive number, got {r_l!r}")
         self.r_l = float(r_l)
         self._obstacles = tuple(obstacles)
-        # cheap rejection: bounding sphere further than r_l
-        self._bounds = tuple(
-            (float(o.center[0]), float(o.center[1]), float(o.center[2]), o.bounding_radius + self.r_l)
-            for o in self._obstacles
+        # cheap rejection: bounding sphere further than r_l.  Per obstacle its centre, the squared
+        # reach (the same product a per-call reach * reach gives) and its closest-point query, so
+        # that a call neither multiplies nor looks up attributes for it
+        reach = [o.bounding_radius + self.r_l for o in self._obstacles]
+        self._probes = tuple(
+            (float(o.center[0]), float(o.center[1]), float(o.center[2]), r * r, o.closest_point_xyz)
+            for o, r in zip(self._obstacles, reach)
         )
 
     @property
@@ -57,11 +60,11 @@ class Sensor:
         """
         best = self.r_l
         out: tuple[float, float, float] | None = None
-        for ob, (cx, cy, cz, reach) in zip(self._obstacles, self._bounds):
+        for cx, cy, cz, reach2, closest_point in self._probes:
             dx, dy, dz = cx - x, cy - y, cz - z
-            if dx * dx + dy * dy + dz * dz >= reach * reach:
+            if dx * dx + dy * dy + dz * dz >= reach2:
                 continue
-            px, py, pz, inside = ob.closest_point_xyz(x, y, z)
+            px, py, pz, inside = closest_point(x, y, z)
             rx, ry, rz = px - x, py - y, pz - z
             dist = math.sqrt(rx * rx + ry * ry + rz * rz)
             if inside:
