@@ -96,11 +96,10 @@ def matmul(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]) -> Mat3:
 
 def matvec(a: Sequence[Sequence[float]], v: Sequence[float]) -> Vec3:
     """``a v`` for a 3x3 matrix ``a``."""
-    return (
-        a[0][0] * v[0] + a[0][1] * v[1] + a[0][2] * v[2],
-        a[1][0] * v[0] + a[1][1] * v[1] + a[1][2] * v[2],
-        a[2][0] * v[0] + a[2][1] * v[1] + a[2][2] * v[2],
-    )
+    # on unpacked entries: the same products and sums as a[i][0] * v[0] + a[i][1] * v[1] + a[i][2] * v[2]
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
+    v0, v1, v2 = v
+    return (a00 * v0 + a01 * v1 + a02 * v2, a10 * v0 + a11 * v1 + a12 * v2, a20 * v0 + a21 * v1 + a22 * v2)
 
 
 def transpose(a: Sequence[Sequence[float]]) -> Mat3:
@@ -205,9 +204,11 @@ def log_so3(R: Sequence[Sequence[float]]) -> Vec3:
     R : 3x3 nested sequence
         A rotation matrix.
     """
-    vx, vy, vz = vee(R)  # = sin(beta) * axis
+    # vee(R) and the trace written out on the unpacked entries (the same operations, no call or indexing)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    vx, vy, vz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)  # = sin(beta) * axis
     s = math.sqrt(vx * vx + vy * vy + vz * vz)
-    c = 0.5 * (R[0][0] + R[1][1] + R[2][2] - 1.0)
+    c = 0.5 * (r00 + r11 + r22 - 1.0)
     beta = math.atan2(s, c)
     if beta < SMALL_ANGLE:
         f = 1.0 + beta * beta / 6.0  # beta / sin(beta)
