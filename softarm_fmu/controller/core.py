@@ -248,8 +248,8 @@ class Controller:
         self._c_hi = [float(b) + WINDUP_MARGIN * s for b, s in zip(plant.q_max, span)]
         g = gains
         n = math.sqrt(sum(x * x for x in g.r_ref))
-        self._nav = dict(K_omega=g.K_omega, K_v=g.K_v, v_d=g.v_d, r_gl=g.r_gl, K_P=g.K_P, K_D=g.K_D,
-                         r_ref=tuple(x / n for x in g.r_ref))
+        #: go_to_goal_force's gains in its parameter order (passed by position: no keyword dict per step)
+        self._nav = (g.K_omega, g.K_v, g.v_d, g.r_gl, g.K_P, g.K_D, tuple(x / n for x in g.r_ref))
         self._v_reached = REACHED_SPEED_FRACTION * g.v_d
         self._efp_cap = EFP_CAP * g.K_v * g.v_d
         self._span = np.array(span)
@@ -395,7 +395,7 @@ class Controller:
                 dist = math.sqrt(r_g[0] * r_g[0] + r_g[1] * r_g[1] + r_g[2] * r_g[2])
 
         # (2) task-space force and (3) its integration into xdot
-        F = go_to_goal_force(r_g, xd, **self._nav)
+        F = go_to_goal_force(r_g, xd, *self._nav)
         xd[0] += F[0] * dt
         xd[1] += F[1] * dt
         xd[2] += F[2] * dt

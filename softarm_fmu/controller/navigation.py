@@ -69,10 +69,14 @@ def pd_stop_force(r_g: Sequence[float], xdot: Sequence[float], K_P: float, K_D: 
     return (K_P * r_g[0] - K_D * xdot[0], K_P * r_g[1] - K_D * xdot[1], K_P * r_g[2] - K_D * xdot[2])
 
 
-def go_to_goal_force(r_g: Sequence[float], xdot: Sequence[float], *, K_omega: float, K_v: float,
+def go_to_goal_force(r_g: Sequence[float], xdot: Sequence[float], K_omega: float, K_v: float,
                      v_d: float, r_gl: float, K_P: float, K_D: float,
                      r_ref: Sequence[float]) -> Vec3:
-    """``F_tg`` of eq. 11: ``F_gc + F_v`` if ``|r_g| >= r_gl``, else ``F_pd``."""
+    """``F_tg`` of eq. 11: ``F_gc + F_v`` if ``|r_g| >= r_gl``, else ``F_pd``.
+
+    The gains may be passed by position (the controller does, every step: unpacking a
+    keyword dict in each call cost about a fifth of a microsecond).
+    """
     g = math.sqrt(r_g[0] * r_g[0] + r_g[1] * r_g[1] + r_g[2] * r_g[2])
     if g < r_gl:
         return pd_stop_force(r_g, xdot, K_P, K_D)
