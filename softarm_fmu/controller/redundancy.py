@@ -164,7 +164,7 @@ def base_target(x_b: float, y_b: float, x_g: Sequence[float], l0: float,
     """
     dx, dy = x_b - x_g[0], y_b - x_g[1]
     n = math.sqrt(dx * dx + dy * dy)
-    d = (dx / n, dy / n) if n > max(freeze, 1e-12) else previous
+    d = (dx / n, dy / n) if n > freeze and n > 1e-12 else previous  # n > max(freeze, 1e-12), without the call
     return (x_g[0] + l0 * d[0], x_g[1] + l0 * d[1], d)
 
 
@@ -272,13 +272,7 @@ def targets(q: Sequence[float], x_g: Sequence[float], kappa: float, *, r: float,
     l_T = target_length(kappa, math.sqrt(rx * rx + ry * ry + rz * rz))
     f_T = tendon_target(f_min, f_max, r, lo[5], hi[5], p_cmd)
     p_T = target_pressure(q[2] + q[3] + q[4], l_T, r, E, p0, l0)
-    out = [xb, yb, f_T, f_T, f_T, p_T]
-    for j in range(6):
-        if out[j] < lo[j]:
-            out[j] = lo[j]
-        elif out[j] > hi[j]:
-            out[j] = hi[j]
-    return out
+    return [a if v < a else (b if v > b else v) for v, a, b in zip((xb, yb, f_T, f_T, f_T, p_T), lo, hi)]
 
 
 def target_bounds(q_min: Sequence[float], q_max: Sequence[float],
