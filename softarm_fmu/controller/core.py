@@ -439,15 +439,28 @@ class Controller:
                       state=self._targets, p_cmd=self._q_cmd[5])
         self._q_T = q_T
         kp, kd = g.K_Pz, g.K_Dz
-        self._z = [qd + (-kp * (qm - qt) - kd * qd) * dt for qd, qm, qt in zip(qdot, ql, q_T)]
+        # z_j <- qd_j + (-kp (q_j - qT_j) - kd qd_j) dt, written out per actuator on unpacked lists
+        # (the same operations as a comprehension over zip, without its iterator and call)
+        qd0, qd1, qd2, qd3, qd4, qd5 = qdot
+        q0, q1, q2, q3, q4, q5 = ql
+        t0, t1, t2, t3, t4, t5 = q_T
+        self._z = [qd0 + (-kp * (q0 - t0) - kd * qd0) * dt, qd1 + (-kp * (q1 - t1) - kd * qd1) * dt,
+                   qd2 + (-kp * (q2 - t2) - kd * qd2) * dt, qd3 + (-kp * (q3 - t3) - kd * qd3) * dt,
+                   qd4 + (-kp * (q4 - t4) - kd * qd4) * dt, qd5 + (-kp * (q5 - t5) - kd * qd5) * dt]
 
-        # (6) integrate the set-points (anti-windup bounds)
-        qc = self._q_cmd
-        for j, (c, qd, lo, hi) in enumerate(zip(qc, qdot, self._c_lo, self._c_hi)):
-            v = c + qd * dt
-            qc[j] = lo if v < lo else (hi if v > hi else v)
+        # (6) integrate the set-points (anti-windup bounds): v_j = q_cmd_j + qd_j dt clamped into
+        # [lo_j, hi_j], written out as (5)
+        c0, c1, c2, c3, c4, c5 = self._q_cmd
+        lo0, lo1, lo2, lo3, lo4, lo5 = self._c_lo
+        hi0, hi1, hi2, hi3, hi4, hi5 = self._c_hi
+        v0, v1, v2 = c0 + qd0 * dt, c1 + qd1 * dt, c2 + qd2 * dt
+        v3, v4, v5 = c3 + qd3 * dt, c4 + qd4 * dt, c5 + qd5 * dt
+        qc = self._q_cmd = [
+            lo0 if v0 < lo0 else (hi0 if v0 > hi0 else v0), lo1 if v1 < lo1 else (hi1 if v1 > hi1 else v1),
+            lo2 if v2 < lo2 else (hi2 if v2 > hi2 else v2), lo3 if v3 < lo3 else (hi3 if v3 > hi3 else v3),
+            lo4 if v4 < lo4 else (hi4 if v4 > hi4 else v4), lo5 if v5 < lo5 else (hi5 if v5 > hi5 else v5)]
         self._k += 1
-        return np.array(qc)
+        return np.array(qc, dtype=float)  # the dtype given: no type discovery over the floats
 
     def _goal_in_front(self, r_o: tuple[float, float, float], r_g: tuple[float, float, float]) -> float:
         """Body mode, PD-stop zone: weight in [0, 1] of the tip's field (0: not needed).
