@@ -294,8 +294,11 @@ def mfi_turn(r_o: Sequence[float] | None, xdot: Sequence[float], r_g: Sequence[f
         return (xdot[0], xdot[1], xdot[2])
     t = (lo[0] / m, lo[1] / m, lo[2] / m)
     s = l_a[0] * n[0] + l_a[1] * n[1] + l_a[2] * n[2]
-    cd = min(m, 1.0)
-    sd = math.copysign(math.sqrt(max(0.0, 1.0 - cd * cd)), s)
+    # min(m, 1.0) and max(0.0, 1 - cd^2) as conditional expressions (what the builtins return,
+    # NaN included, without their calls)
+    cd = 1.0 if 1.0 < m else m
+    sd2 = 1.0 - cd * cd
+    sd = math.copysign(math.sqrt(sd2 if sd2 > 0.0 else 0.0), s)
     if current == "eq12":
         sd *= math.exp(-c * dt / clearance(rho, radius, r_l))
     elif current == "unit":  # d' = -c sin(d) / |r_o|, so tan(d/2) decays

@@ -178,7 +178,8 @@ def target_length(kappa: float, chord: float) -> float:
     x = abs(kappa) * chord
     if x < 1e-4:
         return chord * (1.0 + x * x / 24.0)
-    return 2.0 / abs(kappa) * math.asin(min(0.5 * x, 1.0))
+    h = 0.5 * x
+    return 2.0 / abs(kappa) * math.asin(1.0 if 1.0 < h else h)  # min(h, 1.0) without the call
 
 
 def arm_length(p: float, f_sum: float, r: float, E: float, p0: float, l0: float) -> float:
