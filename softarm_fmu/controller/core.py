@@ -395,14 +395,15 @@ class Controller:
                 dist = math.sqrt(r_g[0] * r_g[0] + r_g[1] * r_g[1] + r_g[2] * r_g[2])
 
         # (2) task-space force and (3) its integration into xdot
-        F = go_to_goal_force(r_g, xd, *self._nav)
-        xd[0] += F[0] * dt
-        xd[1] += F[1] * dt
-        xd[2] += F[2] * dt
+        F0, F1, F2 = go_to_goal_force(r_g, xd, *self._nav)
+        xd[0] += F0 * dt
+        xd[1] += F1 * dt
+        xd[2] += F2 * dt
         r_o = self.sensor.sense_xyz(xt[0], xt[1], xt[2])
         self._r_o = r_o
         readings: list[BodyReading] = []
-        if self.avoidance == "body":
+        body = self.avoidance == "body"
+        if body:
             if phi is None or length is None or J_body is None:
                 raise ParameterError("body avoidance needs the plant's phi, length and J_body at every step")
             assert self.body_sensor is not None
@@ -411,7 +412,7 @@ class Controller:
                 self._check_start(readings)
             self._distal_field(readings, float(length), xd, r_g)
         if r_o is not None:
-            w = self._goal_in_front(r_o, r_g) if self.avoidance == "body" else 1.0
+            w = self._goal_in_front(r_o, r_g) if body else 1.0
             if w <= 0.0:
                 pass  # body mode: the straight way to the goal keeps the tube clear of this obstacle
             elif self.kind == "mfi":
@@ -428,7 +429,7 @@ class Controller:
         # (4) redundancy resolution
         lam = g.lambda_
         qdot = resolve(Jl, self._s2, xd, self._z, lam)
-        if self.avoidance == "body":
+        if body:
             qdot = self._body_step(readings, float(length), J_body, Jl, qdot, r_g, ql)
         self._qdot = qdot
 
