@@ -273,7 +273,13 @@ def targets(q: Sequence[float], x_g: Sequence[float], kappa: float, *, r: float,
     l_T = target_length(kappa, math.sqrt(rx * rx + ry * ry + rz * rz))
     f_T = tendon_target(f_min, f_max, r, lo[5], hi[5], p_cmd)
     p_T = target_pressure(q[2] + q[3] + q[4], l_T, r, E, p0, l0)
-    return [a if v < a else (b if v > b else v) for v, a, b in zip((xb, yb, f_T, f_T, f_T, p_T), lo, hi)]
+    # each target clamped into [lo_j, hi_j], written out (a loop over j, or a comprehension over
+    # zip, costs more than the six comparisons)
+    lo0, lo1, lo2, lo3, lo4, lo5 = lo
+    hi0, hi1, hi2, hi3, hi4, hi5 = hi
+    return [lo0 if xb < lo0 else (hi0 if xb > hi0 else xb), lo1 if yb < lo1 else (hi1 if yb > hi1 else yb),
+            lo2 if f_T < lo2 else (hi2 if f_T > hi2 else f_T), lo3 if f_T < lo3 else (hi3 if f_T > hi3 else f_T),
+            lo4 if f_T < lo4 else (hi4 if f_T > hi4 else f_T), lo5 if p_T < lo5 else (hi5 if p_T > hi5 else p_T)]
 
 
 def target_bounds(q_min: Sequence[float], q_max: Sequence[float],
