@@ -180,10 +180,13 @@ def magnetic_current(l_a: Sequence[float], r_o: Sequence[float], r_g: Sequence[f
         from the surface (``l_a . r_o <= 0``); otherwise the
         replacement of the module docstring, of length ``LO_MIN``.
     """
-    rr = r_o[0] * r_o[0] + r_o[1] * r_o[1] + r_o[2] * r_o[2]
-    k = (l_a[0] * r_o[0] + l_a[1] * r_o[1] + l_a[2] * r_o[2]) / rr
-    lo = (l_a[0] - k * r_o[0], l_a[1] - k * r_o[1], l_a[2] - k * r_o[2])
-    nlo = math.sqrt(lo[0] * lo[0] + lo[1] * lo[1] + lo[2] * lo[2])
+    # on unpacked components (the same operations as on the indexed vectors)
+    a0, a1, a2 = l_a
+    o0, o1, o2 = r_o
+    rr = o0 * o0 + o1 * o1 + o2 * o2
+    k = (a0 * o0 + a1 * o1 + a2 * o2) / rr
+    lo0, lo1, lo2 = lo = (a0 - k * o0, a1 - k * o1, a2 - k * o2)
+    nlo = math.sqrt(lo0 * lo0 + lo1 * lo1 + lo2 * lo2)
     if nlo >= LO_MIN or k <= 0.0:  # not heading at the surface (k <= 0: moving away)
         return lo
     rho = math.sqrt(rr)
@@ -276,24 +279,28 @@ def mfi_turn(r_o: Sequence[float] | None, xdot: Sequence[float], r_g: Sequence[f
       (kept in ``memory``, required; its length stands for ``cos d`` as the cone's does),
       and before any current exists the field is zero.
     """
+    # on unpacked components (the same operations as on the indexed vectors, without the indexing)
+    x0, x1, x2 = xdot
     if r_o is None:
-        return (xdot[0], xdot[1], xdot[2])
-    rho = math.sqrt(r_o[0] * r_o[0] + r_o[1] * r_o[1] + r_o[2] * r_o[2])
-    v = math.sqrt(xdot[0] * xdot[0] + xdot[1] * xdot[1] + xdot[2] * xdot[2])
+        return (x0, x1, x2)
+    o0, o1, o2 = r_o
+    rho = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+    v = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
     if rho >= r_l or rho == 0.0 or v == 0.0:
-        return (xdot[0], xdot[1], xdot[2])
-    if approach_only and xdot[0] * r_o[0] + xdot[1] * r_o[1] + xdot[2] * r_o[2] <= 0.0:
-        return (xdot[0], xdot[1], xdot[2])
-    l_a = (xdot[0] / v, xdot[1] / v, xdot[2] / v)
-    n = (r_o[0] / rho, r_o[1] / rho, r_o[2] / rho)
+        return (x0, x1, x2)
+    if approach_only and x0 * o0 + x1 * o1 + x2 * o2 <= 0.0:
+        return (x0, x1, x2)
+    a0, a1, a2 = l_a = (x0 / v, x1 / v, x2 / v)
+    n0, n1, n2 = o0 / rho, o1 / rho, o2 / rho
     lo = magnetic_current(l_a, r_o, r_g) if head_on == "project" else _author_current(l_a, r_o, memory, head_on)
     if lo is None:  # head_on="author": no current yet, no field
-        return (xdot[0], xdot[1], xdot[2])
-    m = math.sqrt(lo[0] * lo[0] + lo[1] * lo[1] + lo[2] * lo[2])
+        return (x0, x1, x2)
+    lo0, lo1, lo2 = lo
+    m = math.sqrt(lo0 * lo0 + lo1 * lo1 + lo2 * lo2)
     if m == 0.0:  # moving straight away from the surface: eq. 13 vanishes
-        return (xdot[0], xdot[1], xdot[2])
-    t = (lo[0] / m, lo[1] / m, lo[2] / m)
-    s = l_a[0] * n[0] + l_a[1] * n[1] + l_a[2] * n[2]
+        return (x0, x1, x2)
+    t0, t1, t2 = lo0 / m, lo1 / m, lo2 / m
+    s = a0 * n0 + a1 * n1 + a2 * n2
     # min(m, 1.0) and max(0.0, 1 - cd^2) as conditional expressions (what the builtins return,
     # NaN included, without their calls)
     cd = 1.0 if 1.0 < m else m
@@ -308,7 +315,7 @@ def mfi_turn(r_o: Sequence[float] | None, xdot: Sequence[float], r_g: Sequence[f
         raise ParameterError(f"mfi current {current!r}: expected one of {list(MFI_CURRENTS)}")
     k = v / math.sqrt(cd * cd + sd * sd)
     a, b = k * cd, k * sd
-    return (a * t[0] + b * n[0], a * t[1] + b * n[1], a * t[2] + b * n[2])
+    return (a * t0 + b * n0, a * t1 + b * n1, a * t2 + b * n2)
 
 
 def _author_current(l_a: Vec3, r_o: Sequence[float], memory: CurrentMemory | None,
