@@ -33,16 +33,16 @@ def geometric_force(r_g: Sequence[float], xdot: Sequence[float], K_omega: float,
     Returns the zero vector when ``xdot`` or ``r_g`` is (numerically) zero:
     there is no direction to turn.
     """
-    vx, vy, vz = xdot[0], xdot[1], xdot[2]
+    vx, vy, vz = xdot
     if math.sqrt(vx * vx + vy * vy + vz * vz) < ZERO_SPEED:
         return (0.0, 0.0, 0.0)
     if r_g[0] == 0.0 and r_g[1] == 0.0 and r_g[2] == 0.0:
         return (0.0, 0.0, 0.0)
     R_v = rotation_onto(r_ref, xdot)
     R_g = rotation_onto(r_ref, r_g)
-    w_e = log_so3(matmul(transpose(R_g), R_v))
-    w_g = (-K_omega * w_e[0], -K_omega * w_e[1], -K_omega * w_e[2])
-    w_ref = matvec(R_g, w_g)
+    e0, e1, e2 = log_so3(matmul(transpose(R_g), R_v))
+    k = -K_omega  # -K_omega * e_i is (-K_omega) * e_i
+    w_ref = matvec(R_g, (k * e0, k * e1, k * e2))  # R_g w_g
     return cross(w_ref, xdot)
 
 
@@ -52,7 +52,7 @@ def speed_force(r_g: Sequence[float], xdot: Sequence[float], K_v: float, v_d: fl
     ``d = r_g/|r_g|`` when ``|xdot| < ZERO_SPEED``, else ``xdot/|xdot|``.
     Zero when both ``xdot`` and ``r_g`` vanish.
     """
-    vx, vy, vz = xdot[0], xdot[1], xdot[2]
+    vx, vy, vz = xdot
     v = math.sqrt(vx * vx + vy * vy + vz * vz)
     if v < ZERO_SPEED:
         g = math.sqrt(r_g[0] * r_g[0] + r_g[1] * r_g[1] + r_g[2] * r_g[2])
@@ -77,9 +77,9 @@ def go_to_goal_force(r_g: Sequence[float], xdot: Sequence[float], K_omega: float
     The gains may be passed by position (the controller does, every step: unpacking a
     keyword dict in each call cost about a fifth of a microsecond).
     """
-    g = math.sqrt(r_g[0] * r_g[0] + r_g[1] * r_g[1] + r_g[2] * r_g[2])
-    if g < r_gl:
+    g0, g1, g2 = r_g
+    if math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) < r_gl:
         return pd_stop_force(r_g, xdot, K_P, K_D)
-    a = geometric_force(r_g, xdot, K_omega, r_ref)
-    b = speed_force(r_g, xdot, K_v, v_d)
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+    a0, a1, a2 = geometric_force(r_g, xdot, K_omega, r_ref)
+    b0, b1, b2 = speed_force(r_g, xdot, K_v, v_d)
+    return (a0 + b0, a1 + b1, a2 + b2)
