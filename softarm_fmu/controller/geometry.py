@@ -44,7 +44,9 @@ def dot(a: Sequence[float], b: Sequence[float]) -> float:
 
 def cross(a: Sequence[float], b: Sequence[float]) -> Vec3:
     """Cross product ``a x b``."""
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
 def norm(a: Sequence[float]) -> float:
@@ -81,14 +83,8 @@ def matmul(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]) -> Mat3:
     """Product of two 3x3 matrices."""
     # unrolled: the same products and sums, in the same order, as
     # a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for each (i, j)
-    b0, b1, b2 = b[0], b[1], b[2]
-    b00, b01, b02 = b0[0], b0[1], b0[2]
-    b10, b11, b12 = b1[0], b1[1], b1[2]
-    b20, b21, b22 = b2[0], b2[1], b2[2]
-    r0, r1, r2 = a[0], a[1], a[2]
-    a00, a01, a02 = r0[0], r0[1], r0[2]
-    a10, a11, a12 = r1[0], r1[1], r1[2]
-    a20, a21, a22 = r2[0], r2[1], r2[2]
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = b
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
     return ((a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21, a00 * b02 + a01 * b12 + a02 * b22),
             (a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21, a10 * b02 + a11 * b12 + a12 * b22),
             (a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21, a20 * b02 + a21 * b12 + a22 * b22))
@@ -104,7 +100,8 @@ def matvec(a: Sequence[Sequence[float]], v: Sequence[float]) -> Vec3:
 
 def transpose(a: Sequence[Sequence[float]]) -> Mat3:
     """Transpose of a 3x3 matrix."""
-    return ((a[0][0], a[1][0], a[2][0]), (a[0][1], a[1][1], a[2][1]), (a[0][2], a[1][2], a[2][2]))
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
+    return ((a00, a10, a20), (a01, a11, a21), (a02, a12, a22))
 
 
 def antipodal_axis(r_ref: Sequence[float]) -> Vec3:
@@ -143,10 +140,10 @@ def rotation_onto(r_ref: Sequence[float], d: Sequence[float]) -> Mat3:
         If ``d`` is the zero vector.
     """
     # normalized(d) and cross(r_ref, d) written out (the same operations, without the calls)
-    d0, d1, d2 = d[0], d[1], d[2]
+    d0, d1, d2 = d
     n = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     d0, d1, d2 = d0 / n, d1 / n, d2 / n
-    r0, r1, r2 = r_ref[0], r_ref[1], r_ref[2]
+    r0, r1, r2 = r_ref
     s0, s1, s2 = r0 + d0, r1 + d1, r2 + d2
     one_plus_c = 0.5 * (s0 * s0 + s1 * s1 + s2 * s2)
     if math.sqrt(2.0 * one_plus_c) < ANTIPODAL_EPS:
