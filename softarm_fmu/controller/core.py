@@ -372,16 +372,17 @@ class Controller:
         g = self.gains
         dt = g.dt
         ql = q.tolist() if isinstance(q, np.ndarray) else list(q)
-        xt = x_tip.tolist() if isinstance(x_tip, np.ndarray) else list(x_tip)
         Jl = J.tolist() if isinstance(J, np.ndarray) else J
         xd = self._xdot
 
         # (1) goal error, goal switching
+        x0, x1, x2 = x_tip.tolist() if isinstance(x_tip, np.ndarray) else x_tip
         gp = self._goal_pos[self.goal_index]
-        r_g = (gp[0] - xt[0], gp[1] - xt[1], gp[2] - xt[2])
+        r_g = e0, e1, e2 = (gp[0] - x0, gp[1] - x1, gp[2] - x2)
         if not self.done:
-            dist = math.sqrt(r_g[0] * r_g[0] + r_g[1] * r_g[1] + r_g[2] * r_g[2])
-            speed = math.sqrt(xd[0] * xd[0] + xd[1] * xd[1] + xd[2] * xd[2])
+            dist = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            u0, u1, u2 = xd
+            speed = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
             while dist < self._goal_tol[self.goal_index] and speed < self._v_reached:
                 self.goals_reached_at[self.goal_index] = self._k * dt
                 if self.goal_index + 1 == len(self.goals):
@@ -391,15 +392,15 @@ class Controller:
                 xd[0] = xd[1] = xd[2] = 0.0
                 speed = 0.0
                 gp = self._goal_pos[self.goal_index]
-                r_g = (gp[0] - xt[0], gp[1] - xt[1], gp[2] - xt[2])
-                dist = math.sqrt(r_g[0] * r_g[0] + r_g[1] * r_g[1] + r_g[2] * r_g[2])
+                r_g = e0, e1, e2 = (gp[0] - x0, gp[1] - x1, gp[2] - x2)
+                dist = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
 
         # (2) task-space force and (3) its integration into xdot
         F0, F1, F2 = go_to_goal_force(r_g, xd, *self._nav)
         xd[0] += F0 * dt
         xd[1] += F1 * dt
         xd[2] += F2 * dt
-        r_o = self.sensor.sense_xyz(xt[0], xt[1], xt[2])
+        r_o = self.sensor.sense_xyz(x0, x1, x2)
         self._r_o = r_o
         readings: list[BodyReading] = []
         body = self.avoidance == "body"
