@@ -272,17 +272,18 @@ def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
         per = obstacle_clearances(rec, sc.obstacles, r)
     for j, ob in enumerate(sc.obstacles):
         d_tip, d_body = per[0][j], per[1][j]
+        tip_min = float(d_tip.min())
+        body_per_sample = d_body.min(axis=1)  # each sample's closest backbone point
         if n > 1:
             seg_min, touch = path_segment_distance(ob, x, d_tip)
         else:
-            seg_min, touch = float(np.min(d_tip)), np.zeros(0, dtype=bool)
-        tip_path_min = min(tip_path_min, seg_min, float(np.min(d_tip)))
-        t_hit = bool(np.min(d_tip) < 0.0 or seg_min <= TOUCH_M)
-        b_hit = bool(np.min(d_body) < 0.0)
+            seg_min, touch = tip_min, np.zeros(0, dtype=bool)
+        tip_path_min = min(tip_path_min, seg_min, tip_min)
+        t_hit = bool(tip_min < 0.0 or seg_min <= TOUCH_M)
+        b_hit = bool(body_per_sample.min() < 0.0)
         if t_hit or b_hit:
             hit_kinds.append(kinds[j] if j < len(kinds) else type(ob).__name__.lower())
-            k_first = int(np.flatnonzero((np.min(d_body, axis=1) < 0.0) | (d_tip < 0.0)
-                                         | np.r_[touch, False])[0])
+            k_first = int(np.flatnonzero((body_per_sample < 0.0) | (d_tip < 0.0) | np.r_[touch, False])[0])
             first = k_first * res.dt if first is None else min(first, k_first * res.dt)
         tip_hit |= t_hit
         body_hit |= b_hit
@@ -290,7 +291,7 @@ def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
             k, i = np.unravel_index(int(np.argmin(d_body)), d_body.shape)
             if d_body[k, i] < body_worst[0]:
                 body_worst = (float(d_body[k, i]), int(i))
-        cand = np.minimum(d_tip, np.min(d_body, axis=1))
+        cand = np.minimum(d_tip, body_per_sample)
         k = int(np.argmin(cand))
         if cand[k] < worst[0]:
             worst = (float(cand[k]), k, j)
