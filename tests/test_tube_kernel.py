@@ -169,3 +169,35 @@ def test_bad_kernel_options_are_refused() -> None:
         tube_closest(*cfg, [Ball()], 0.015, kernel="c")
     with pytest.raises(TypeError, match="rectangles and boxes, not Sphere"):
         tube_kernel.obstacle_parameters([Sphere([0, 0, 0], 0.1)])
+
+
+@pytest.mark.parametrize("path", ["smooth", "scattered"])
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("n", [9, 33])
+def test_the_kernels_lower_bounds_are_sound_and_tighter_than_lipschitz(seed: int, path: str, n: int) -> None:
+    """What the kernel excludes configurations with: never above the arc's true distance (its minimum
+    over 4001 points of the arc, numpy's, and the refined one), never below the 1-Lipschitz bound of
+    the same n samples, and on the smooth recordings clearly above it where the arm is outside (the
+    convexity bound is what makes the fine pre-check exclude most configurations)."""
+    from softarm_fmu.world.clearance import _arc_xyz, arc_clearances
+
+    cfg = (_smooth if path == "smooth" else _scattered)(300, seed)
+    bx, by, kappa, phi, l = (np.asarray(a, dtype=float) for a in cfg)
+    obs = [ob for ob in _obstacles(seed, spheres=False)]
+    s_dense = l[:, None] * np.linspace(0.0, 1.0, 4001)[None, :]
+    s_n = l[:, None] * np.linspace(0.0, 1.0, n)[None, :]
+    args = (bx[:, None], by[:, None], kappa[:, None], np.cos(phi)[:, None], np.sin(phi)[:, None])
+    gains = []
+    for ob in obs:
+        lb = tube_kernel.lower_bounds(bx, by, kappa, phi, l, ob, n)
+        dense = ob.signed_distance(np.stack(_arc_xyz(*args, s_dense), axis=-1)).min(axis=1)
+        refined = arc_clearances(bx, by, kappa, phi, l, [ob]).distance[:, 0]
+        assert np.all(lb <= np.minimum(dense, refined) + 1e-12), (lb - np.minimum(dense, refined)).max()
+        f = ob.signed_distance(np.stack(_arc_xyz(*args, s_n), axis=-1))
+        lip = (0.5 * (f[:, :-1] + f[:, 1:] - (l / (n - 1))[:, None])).min(axis=1)
+        assert np.all(lb >= lip - 1e-12)
+        outside = f.min(axis=1) > 0.0
+        gains.append((lb - lip)[outside])
+    if path == "smooth" and n == 33:
+        g = np.concatenate(gains)
+        assert g.size and np.median(g) > 1e-3  # a millimetre or more tighter in the typical case

@@ -131,10 +131,11 @@ static double sample(const obstacle *o, const config *c, int n, double *f, doubl
  * below the margin of the search. */
 static const double COARSE_SLACK = 1e-13;
 
-/* The n points p(l j / (n - 1)) of the coarse pass and the fine pre-check, pts[3 j ..], by rotating (sin psi, cos psi) by
- * the step angle instead of a sine and cosine per point: not arc_xyz's numbers but within
- * COARSE_SLACK (1 + |bx| + |by| + l) of them, which only bounds and excludes (the values refined
- * are arc_xyz's). */
+/* The n points p(l j / (n - 1)) of the coarse pass and the fine pre-check, pts[6 j ..] = (X, Y, Z, and
+ * the arc's unit tangent there), by rotating (sin psi, cos psi) by the step angle instead of a sine
+ * and cosine per point: not arc_xyz's numbers but within COARSE_SLACK (1 + |bx| + |by| + l) of them,
+ * which only bounds and excludes (the values refined are arc_xyz's).  The tangent at arc length s is
+ * (sin th cos phi, sin th sin phi, cos th), th = kappa s = 2 psi. */
 static void rotated_points(const config *c, int n, double *pts) {
     int tiny = c->kappa < KAPPA_TINY;
     double k = tiny ? 1.0 : c->kappa;
@@ -144,9 +145,14 @@ static void rotated_points(const config *c, int n, double *pts) {
         double s = c->l * ((double)j / (double)(n - 1));
         double two_sp_k = 2.0 * sp / k;
         double r = tiny ? 0.0 : two_sp_k * sp;
-        pts[3 * j] = c->bx + r * c->cphi;
-        pts[3 * j + 1] = c->by + r * c->sphi;
-        pts[3 * j + 2] = tiny ? s : two_sp_k * cp;
+        double *q = pts + 6 * j;
+        q[0] = c->bx + r * c->cphi;
+        q[1] = c->by + r * c->sphi;
+        q[2] = tiny ? s : two_sp_k * cp;
+        double sth = tiny ? 0.0 : 2.0 * sp * cp;
+        q[3] = sth * c->cphi;
+        q[4] = sth * c->sphi;
+        q[5] = tiny ? 1.0 : cp * cp - sp * sp;
         double sn = sp * cs + cp * ss;
         cp = cp * cs - sp * ss;
         sp = sn;
@@ -155,18 +161,61 @@ static void rotated_points(const config *c, int n, double *pts) {
 
 static double slack_of(const config *c) { return COARSE_SLACK * (1.0 + fabs(c->bx) + fabs(c->by) + c->l); }
 
-/* The 1-Lipschitz lower bound over the arc of configuration c from its n rotated points pts (their
- * distances into f), less `slack`, as they are within slack of the arc's; lowers *upper to each
- * distance plus `slack`. */
+static double sgn_times(double s, double x) { return s > 0.0 ? x : (s < 0.0 ? -x : 0.0); }
+
+/* The derivative along the unit vector t of the distance d > 0 at the point p = q[0..2] outside the
+ * obstacle: the gradient (p - its closest point) / d, dotted with t. */
+static double slope(const obstacle *o, const double *q, double d, const double *t) {
+    const double *p = o->p;
+    double dx = q[0] - p[0], dy = q[1] - p[1], dz = q[2] - p[2];
+    if (o->kind == TC_RECT) {
+        double a = dx * p[3] + dy * p[4] + dz * p[5], b = dx * p[6] + dy * p[7] + dz * p[8];
+        double ea = sgn_times(a, dmax(fabs(a) - p[12], 0.0)), eb = sgn_times(b, dmax(fabs(b) - p[13], 0.0));
+        double w = dx * p[9] + dy * p[10] + dz * p[11];
+        return (ea * (p[3] * t[0] + p[4] * t[1] + p[5] * t[2]) + eb * (p[6] * t[0] + p[7] * t[1] + p[8] * t[2])
+                + w * (p[9] * t[0] + p[10] * t[1] + p[11] * t[2])) / d;
+    }
+    double ox = sgn_times(dx, dmax(fabs(dx) - p[3], 0.0)), oy = sgn_times(dy, dmax(fabs(dy) - p[4], 0.0));
+    double oz = sgn_times(dz, dmax(fabs(dz) - p[5], 0.0));
+    return (ox * t[0] + oy * t[1] + oz * t[2]) / d;
+}
+
+/* A lower bound of the distance over the arc between two points a length h apart with distances f0,
+ * f1 and slopes a0, a1 along the arc (NaN: none).  Always the 1-Lipschitz bound (f0 + f1 - h) / 2;
+ * where both points are outside, also the convexity bound: the signed distance to a convex obstacle
+ * is convex, so it lies above its tangent planes, d(x) >= f_i + n_i . (x - p_i); the arc leaves its
+ * tangent line by at most kappa u^2 over a length u (for kappa u <= 3), so over the piece
+ * d >= max(f0 + a0 u, f1 - a1 (h - u)) - kappa h^2, whose smallest value is at u = 0, u = h or where
+ * the two lines cross.  That is a few tenths of a millimetre loose where the 1-Lipschitz bound is
+ * h / 2 (4 mm for the fine samples of a 25 cm arm). */
+static double piece_bound(double f0, double a0, double f1, double a1, double h, double kappa) {
+    double lip = 0.5 * (f0 + f1 - h);
+    if (!(f0 > 0.0 && f1 > 0.0 && isfinite(a0) && isfinite(a1) && kappa * h <= 3.0))
+        return lip;
+    double m = dmin(dmax(f0, f1 - a1 * h), dmax(f0 + a0 * h, f1));
+    if (a0 != a1) {
+        double u = (f1 - a1 * h - f0) / (a0 - a1);
+        if (u > 0.0 && u < h) m = dmin(m, f0 + a0 * u);
+    }
+    return dmax(lip, m - kappa * h * h);
+}
+
+/* The lower bound over the arc of configuration c from its n rotated points pts (their distances into
+ * f): the least piece_bound of consecutive points, less `slack`, as the points are within slack of
+ * the arc's; lowers *upper to each distance plus `slack`. */
 static double rotated_bound(const obstacle *o, const config *c, int n, const double *pts, double *f,
                             double *upper) {
-    double h = c->l / (double)(n - 1), lb = INFINITY, slack = slack_of(c);
+    double h = c->l / (double)(n - 1), lb = INFINITY, slack = slack_of(c), a_prev = NAN;
+    double kappa = c->kappa < KAPPA_TINY ? 0.0 : c->kappa;
     for (int j = 0; j < n; j++) {
-        f[j] = sd(o, pts[3 * j], pts[3 * j + 1], pts[3 * j + 2]);
+        const double *q = pts + 6 * j;
+        f[j] = sd(o, q[0], q[1], q[2]);
         *upper = dmin(*upper, f[j] + slack);
-        if (j > 0) lb = dmin(lb, f[j - 1] + f[j] - h);
+        double a = f[j] > 0.0 ? slope(o, q, f[j], q + 3) : NAN;
+        if (j > 0) lb = dmin(lb, piece_bound(f[j - 1], a_prev, f[j], a, h, kappa));
+        a_prev = a;
     }
-    return (n > 1 ? 0.5 * lb : f[0]) - slack;
+    return (n > 1 ? lb : f[0]) - slack;
 }
 
 /* The bounded Brent search of one bracketing triple (_refine_triples, element by element).
@@ -296,8 +345,8 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
     int nbuf = n_samples > n_coarse ? n_samples : n_coarse;
     double *f = malloc((size_t)nbuf * sizeof *f);
     int *jbuf = malloc((size_t)(2 * n_samples + 2) * sizeof *jbuf);
-    double *pts = malloc((size_t)(3 * (n_coarse > 0 ? n_coarse : 1)) * sizeof *pts);
-    double *fpts = malloc((size_t)(3 * n_samples) * sizeof *fpts);
+    double *pts = malloc((size_t)(6 * (n_coarse > 0 ? n_coarse : 1)) * sizeof *pts);
+    double *fpts = malloc((size_t)(6 * n_samples) * sizeof *fpts);
     if (!cand || !cfg || !f || !jbuf || !pts || !fpts) {
         free(cand);
         free(cfg);
@@ -364,5 +413,29 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
     free(jbuf);
     free(pts);
     free(fpts);
+    return 0;
+}
+
+/* The lower bound softarm_tube_closest proves for each of P configurations over one obstacle
+ * (kind, par) from n rotated points (the coarse pass's and the fine pre-check's bound, n >= 2),
+ * into lb[P]: for tests of its soundness.  Returns 0, or -1 if memory ran out. */
+int softarm_tube_bounds(long P, const double *bx, const double *by, const double *kappa, const double *phi,
+                        const double *l, int kind, const double *par, int n, double *lb) {
+    double *pts = malloc((size_t)(6 * (n > 1 ? n : 2)) * sizeof *pts);
+    double *f = malloc((size_t)(n > 1 ? n : 2) * sizeof *f);
+    if (!pts || !f || n < 2) {
+        free(pts);
+        free(f);
+        return -1;
+    }
+    obstacle o = {kind, par};
+    for (long k = 0; k < P; k++) {
+        config c = {bx[k], by[k], kappa[k], cos(phi[k]), sin(phi[k]), l[k]};
+        double upper = INFINITY;
+        rotated_points(&c, n, pts);
+        lb[k] = rotated_bound(&o, &c, n, pts, f, &upper);
+    }
+    free(pts);
+    free(f);
     return 0;
 }

@@ -6,7 +6,10 @@ the brackets, the end proof, the Brent search), so it returns the values numpy r
 for bit where numpy's ``sin``/``cos`` are the C library's (checked by ``tests/test_tube_kernel.py``).
 It differs in order only: it refines the configurations in increasing order of their proven
 lower bound and stops where no bound can reach the smallest value found, which numpy's
-whole-array passes cannot; on the bench's recordings that is about 4 times faster (2.2 -> 0.5 ms a run).
+whole-array passes cannot; on the bench's recordings that is about 5 times faster (2.2 -> 0.45 ms a
+run).  Its bounds (:func:`lower_bounds`) take the tighter of the 1-Lipschitz one and one from the
+convexity of the distance (tangent planes at the sampled points, the arc's departure from its
+tangent line bounded by its curvature); only which configurations are excluded depends on them.
 
 The shared library is compiled on first use by :func:`softarm_fmu.kernel_build.build`
 (``-O2 -ffp-contract=off``: no fused multiply-add, so the rounding is numpy's) into
@@ -27,7 +30,7 @@ import numpy as np
 from ..errors import BuildError
 from ..kernel_build import build, kernel_source
 
-__all__ = ["KIND_BOX", "KIND_RECT", "NAME", "PAR", "closest", "library", "source_path", "status"]
+__all__ = ["KIND_BOX", "KIND_RECT", "NAME", "PAR", "closest", "library", "lower_bounds", "source_path", "status"]
 
 #: The kernel's name: ``fmu_src/kernels/tube_closest.c`` (built by :func:`softarm_fmu.kernel_build.build`).
 NAME = "tube_closest"
@@ -61,6 +64,39 @@ def library() -> Any:
                    ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, _D, _L, _D]
     _status["reason"] = f"loaded {path}"
     return fn
+
+
+@functools.lru_cache(maxsize=1)
+def _bounds_fn() -> Any:
+    lib = library()
+    if lib is None:
+        return None
+    fn = ctypes.CDLL(str(build(NAME))).softarm_tube_bounds  # the same (already built) library
+    fn.restype = ctypes.c_int
+    fn.argtypes = [ctypes.c_long, _D, _D, _D, _D, _D, ctypes.c_int, _D, ctypes.c_int, _D]
+    return fn
+
+
+def lower_bounds(bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.ndarray, l: np.ndarray,
+                 obstacle: Any, n: int) -> np.ndarray:
+    """The lower bound the kernel proves, from ``n`` points, of each configuration's arc distance to
+    ``obstacle`` (a rectangle or a box): what it excludes configurations with (for tests).
+
+    Raises
+    ------
+    BuildError
+        Where the kernel is not available (:func:`status`).
+    """
+    fn = _bounds_fn()
+    if fn is None:
+        raise BuildError(f"the tube kernel is not available: {status()}")
+    kind, par = obstacle_parameters([obstacle])
+    cfg = [np.ascontiguousarray(a, dtype=float).reshape(-1) for a in (bx, by, kappa, phi, l)]
+    out = np.empty(len(cfg[0]))
+    if fn(len(out), *(a.ctypes.data_as(_D) for a in cfg), int(kind[0]), par.ctypes.data_as(_D), int(n),
+          out.ctypes.data_as(_D)) != 0:
+        raise MemoryError(f"the tube kernel could not allocate the points of {n} samples")
+    return out
 
 
 def status() -> str:
