@@ -315,7 +315,7 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     if max(near, 0.0) < min_gap - GAP_SLACK:
         return False
     if not (isinstance(a, Sphere) or isinstance(b, Sphere)):
-        lower, upper = _polytope_gap_bounds(a, b)
+        lower, upper = _polytope_gap_bounds(a, b, below=min_gap - GAP_SLACK)
         if upper < min_gap - GAP_SLACK:
             return False
         if lower >= min_gap + GAP_SLACK:
@@ -337,7 +337,7 @@ def _extent(ob: Any, nx: float, ny: float, nz: float) -> float:
     return hx * abs(nx) + hy * abs(ny) + hz * abs(nz)
 
 
-def _polytope_gap_bounds(a: Any, b: Any) -> tuple[float, float]:
+def _polytope_gap_bounds(a: Any, b: Any, below: float = -math.inf) -> tuple[float, float]:
     """``(lower, upper)`` bounds of the gap between two rectangles or boxes, in scalar arithmetic.
 
     Upper: the distance of a point of ``a`` to a point of ``b``, the smallest over
@@ -345,6 +345,8 @@ def _polytope_gap_bounds(a: Any, b: Any) -> tuple[float, float]:
     the other) from each centre; 0 where a point of one is inside the other (they intersect).
     Lower: the separation along the last pair's direction ``n`` (a separating-axis bound, true
     for every unit vector): ``n . (c_b - c_a)`` less both half-widths along ``n``.
+    As soon as two points closer than ``below`` are found, ``(-inf, their distance)``: the
+    upper bound alone decides then (most pairs the sampler draws are that close).
     """
     best, pair = math.inf, None
     for first, second in ((a, b), (b, a)):
@@ -354,12 +356,16 @@ def _polytope_gap_bounds(a: Any, b: Any) -> tuple[float, float]:
             d = math.dist(x, y)
             if inside or d == 0.0:
                 return -math.inf, 0.0
+            if d < below:
+                return -math.inf, d
             if d < best:
                 best, pair = d, ((x, y) if first is a else (y, x))  # (point of a, point of b)
             *x, inside = first.closest_point_xyz(*y)
             d = math.dist(x, y)
             if inside or d == 0.0:
                 return -math.inf, 0.0
+            if d < below:
+                return -math.inf, d
             if d < best:
                 best, pair = d, ((x, y) if first is a else (y, x))
     assert pair is not None
