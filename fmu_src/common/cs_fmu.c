@@ -68,7 +68,10 @@ static size_t off_f64(size_t header) { return align_up(header); }
 static size_t off_i32(const cs_model *m, size_t header) { return off_f64(header) + align_up(m->n_float64 * sizeof(double)); }
 static size_t off_b(const cs_model *m, size_t header) { return off_i32(m, header) + align_up(m->n_int32 * sizeof(int)); }
 static size_t off_data(const cs_model *m, size_t header) { return off_b(m, header) + align_up(m->n_boolean * sizeof(int)); }
-static size_t off_var_of(const cs_model *m, size_t header) { return off_data(m, header) + align_up(m->data_size ? m->data_size : 1u); }
+static size_t off_var_of(const cs_model *m, size_t header)
+{
+    return off_data(m, header) + align_up(m->data_size ? m->data_size : 1u);
+}
 
 /* One past the largest value reference of the model's storage (time included). */
 static unsigned vr_end(const cs_model *m)
@@ -100,15 +103,15 @@ void cs_instance_init(cs_instance *in, const cs_model *m, void *block, size_t he
         /* the variable of every value reference, 1-based (0: none), so that each value transferred
          * finds its variable at once instead of by a search of the table */
         unsigned *var_of = (unsigned *)(void *)(base + off_var_of(m, header_size));
+        unsigned n_vr = vr_end(m), e;
         size_t i;
-        unsigned e;
-        memset(var_of, 0, vr_end(m) * sizeof *var_of);
+        memset(var_of, 0, n_vr * sizeof *var_of);
         for (i = 0; i < m->n_vars; ++i)
             for (e = 0; e < m->vars[i].size; ++e)
-                if (m->vars[i].vr + e < vr_end(m))
+                if (m->vars[i].vr + e < n_vr)
                     var_of[m->vars[i].vr + e] = (unsigned)i + 1u;
         in->var_of = var_of;
-        in->n_vr = vr_end(m);
+        in->n_vr = n_vr;
     }
     in->fmi_version = fmi_version;
     in->emit = emit;

@@ -387,13 +387,10 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
         obstacle o = {kind[cd->m], par + TC_PAR * cd->m};
         const config *c = &cfg[cd->k];
         /* the fine samples' bound from rotated points first, without a sine and cosine per point:
-         * over half the configurations the coarse bound lets through end here (a paper bench
-         * run: 336 of 965 pass the coarse bound, 147 this one); their exact samples could not
-         * have lowered `upper`, being above it */
-        if (n_samples > 1) {
-            rotated_points(c, n_samples, fpts);
-            if (rotated_bound(&o, c, n_samples, fpts, f, &upper) > upper + margin) continue;
-        }
+         * most configurations the coarse bound lets through end here; their exact samples could
+         * not have lowered `upper`, being above it (n_samples >= 2, checked by the caller) */
+        rotated_points(c, n_samples, fpts);
+        if (rotated_bound(&o, c, n_samples, fpts, f, &upper) > upper + margin) continue;
         double lb = sample(&o, c, n_samples, f, &h);
         for (int j = 0; j < n_samples; j++) upper = dmin(upper, f[j]);
         if (lb > upper + margin) continue;

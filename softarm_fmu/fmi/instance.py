@@ -167,19 +167,12 @@ class FMUInstance:
 
     def set_float64(self, name: str, values: float | Sequence[float] | np.ndarray) -> None:
         """Set a whole Float64 variable; a scalar is broadcast to all elements."""
-        ref = self._float64(name)
-        arr = np.broadcast_to(np.asarray(values, dtype=float), (ref.size,)) if np.ndim(values) == 0 \
-            else np.asarray(values, dtype=float).reshape(-1)
-        if arr.size != ref.size:
-            raise ParameterError(f"{name!r} has {ref.size} elements, got {arr.size} values")
-        w = self.writer([name])
-        w.values[:] = arr
-        w.write()
+        self.set_float64_many({name: values})
 
     def set_float64_many(self, values: Mapping[str, float | Sequence[float] | np.ndarray]) -> None:
         """Set several whole Float64 variables in one FMI call, in the mapping's order (a scalar
-        is broadcast to all elements of its variable): what :meth:`set_float64` does for each,
-        without a transfer and a call per variable (the controller FMU has 30 parameters).
+        is broadcast to all elements of its variable), without a transfer and a call per
+        variable (the controller FMU has 30 parameters).
 
         Raises
         ------

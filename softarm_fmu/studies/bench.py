@@ -171,6 +171,35 @@ def nav_factory(nav: Any, params: Sequence[str], sc: Any, kind: str,
     return make, made
 
 
+def run_engine(engine: str, sc: Any, kind: str, fmu: Any, params: Sequence[str], avoidance: str,
+               nav: Any = None) -> Any:
+    """:func:`~softarm_fmu.sim.run.execute` of one study run with the engine's controller: the Python
+    controller (``"python"``), or the controller FMU ``nav`` configured as it
+    (:func:`nav_factory`) with both FMUs stepped from C (``"c"``,
+    :func:`~softarm_fmu.sim.pair.compiled_loop`); the controller FMU's instances are freed
+    whichever way the run ends (errors are ``execute``'s, with the partial outcome)."""
+    from ..sim.pair import compiled_loop
+    from ..sim.run import execute
+
+    if engine != "c":
+        return execute(sc, kind, fmu=fmu, params=list(params), avoidance=avoidance)
+    make, made = nav_factory(nav, params, sc, kind, avoidance)
+    try:
+        return execute(sc, kind, fmu=fmu, params=list(params), avoidance=avoidance, make_controller=make,
+                       loop=compiled_loop)
+    finally:
+        for c in made:
+            c.close()
+
+
+def final_speed(result: Any) -> float | None:
+    """The tip's mean speed over the last :data:`STALL_TIME_S` of a co-simulation result [m/s]
+    (``None`` for fewer than two samples): near 0 for a run that stopped short of its goal."""
+    x = result.rec.x_tip
+    k = min(len(x) - 1, int(round(STALL_TIME_S / result.dt)))
+    return float(np.sum(np.linalg.norm(np.diff(x[-1 - k:], axis=0), axis=1))) / (k * result.dt) if k > 0 else None
+
+
 #: Environments kept per process by :func:`_environment` (a bench runs each seed 3+ times).
 ENV_CACHE_SIZE = 4096
 
@@ -346,8 +375,6 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
     :func:`~softarm_fmu.sim.pair.compiled_loop`).  The
     controller :data:`REFERENCE` runs MFI with the obstacles removed (tip mode: nothing to avoid).
     """
-    from ..sim.pair import compiled_loop
-    from ..sim.run import execute
     from ..world.scenario import Scenario
 
     seed, controller = int(task[0]), str(task[1])
@@ -371,15 +398,10 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
         "goal_height_m": float(sc.goals[0].position[2]),
     }
     outcome = None
-    made: list[Any] = []
     try:
         if engine == "c":
             check_engine(engine, (avoidance,))
-            make, made = nav_factory(_WORKER["nav"], _WORKER["params"], sc, kind, avoidance)
-            outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"], avoidance=avoidance,
-                              make_controller=make, loop=compiled_loop)
-        else:
-            outcome = execute(sc, kind, fmu=_WORKER["fmu"], params=_WORKER["params"], avoidance=avoidance)
+        outcome = run_engine(engine, sc, kind, _WORKER["fmu"], _WORKER["params"], avoidance, _WORKER.get("nav"))
         m = dict(outcome.metrics)
     except RunInterrupted:
         raise  # Ctrl-C stops the bench, it is not a failed run
@@ -390,9 +412,6 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
         m = dict(outcome.metrics) if outcome is not None else {}
         m["error"] = f"{type(exc).__name__}: {exc}"
         m["success"] = False
-    finally:
-        for c in made:
-            c.close()
     m["controller"] = controller
     m["avoidance"] = avoidance
     row.update(m)
@@ -406,11 +425,7 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
         co = m.get("closest_obstacle")
         row["closest_obstacle_kind"] = (env.kinds[co] if isinstance(co, int) and controller != REFERENCE
                                         and co < len(env.kinds) else "")
-        res = outcome.result
-        x = res.rec.x_tip
-        k = min(len(x) - 1, int(round(STALL_TIME_S / res.dt)))
-        row["final_speed_m_s"] = (float(np.sum(np.linalg.norm(np.diff(x[-1 - k:], axis=0), axis=1)))
-                                  / (k * res.dt)) if k > 0 else None
+        row["final_speed_m_s"] = final_speed(outcome.result)
     row.setdefault("collision_part", "none")
     row["failure"] = failure_cause(row)
     if row["failure"] is not None:

@@ -250,25 +250,14 @@ def _head(task: SweepTask, scene: str) -> dict[str, Any]:
 
 def run_sweep_one(task: SweepTask) -> dict[str, Any]:
     """Run one cell on one scene in this (worker) process; one row of ``runs.csv``."""
-    import numpy as np
-
-    from ..evaluation.metrics import STALL_TIME_S
-    from ..sim.pair import compiled_loop
-    from ..sim.run import execute
-    from .bench import collision_details, failure_cause, nav_factory
+    from .bench import collision_details, failure_cause, final_speed, run_engine
 
     sc, kinds = _scene(task)
     row = _head(task, sc.name)
     outcome = None
-    made: list[Any] = []
     try:
-        if task.engine == "c":  # SoftArmNav in place of the Python controller, both FMUs stepped from C
-            make, made = nav_factory(_STATE["nav"], task.params, sc, task.controller, task.avoidance)
-            outcome = execute(sc, task.controller, fmu=_STATE["fmu"], params=list(task.params),
-                              avoidance=task.avoidance, make_controller=make, loop=compiled_loop)
-        else:
-            outcome = execute(sc, task.controller, fmu=_STATE["fmu"], params=list(task.params),
-                              avoidance=task.avoidance)
+        outcome = run_engine(task.engine, sc, task.controller, _STATE["fmu"], task.params, task.avoidance,
+                             _STATE.get("nav"))
         m = dict(outcome.metrics)
     except SoftArmError as exc:
         outcome = getattr(exc, "partial", None)
@@ -277,19 +266,13 @@ def run_sweep_one(task: SweepTask) -> dict[str, Any]:
             outcome = None
         m["error"] = error_message(exc)
         m["success"] = False
-    finally:
-        for c in made:
-            c.close()
     row.update({k: m.get(k) for k in RUN_COLUMNS if k in m and k not in row})
     row["error"] = m.get("error")
     row["collision"] = m.get("collision")
     if outcome is not None:
         row.update({k: v for k, v in collision_details(outcome, kinds).items()
                     if k in ("tip_collision", "body_collision", "tip_path_min_clearance_m", "collided_with")})
-        x = outcome.result.rec.x_tip
-        k = min(len(x) - 1, int(round(STALL_TIME_S / outcome.result.dt)))
-        row["final_speed_m_s"] = (float(np.sum(np.linalg.norm(np.diff(x[-1 - k:], axis=0), axis=1)))
-                                  / (k * outcome.result.dt)) if k > 0 else None
+        row["final_speed_m_s"] = final_speed(outcome.result)
     row["failure"] = failure_cause(row)
     row["success"] = bool(m.get("success")) and row["failure"] is None
     t = m.get("time_to_goals_s") or []

@@ -351,7 +351,8 @@ class Rectangle(Obstacle):
         if len(sl) != 2 or not all(math.isfinite(x) and x > 0 for x in sl):
             raise ParameterError(f"rectangle size must be 2 positive numbers, got {self.size!r}")
         self.size = s
-        self.normal = np.array([uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx])  # np.cross(u, v): each product and difference rounded once
+        # np.cross(u, v): each product and difference rounded once
+        self.normal = np.array([uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx])
         self._h = (0.5 * sl[0], 0.5 * sl[1])
         self._cuv = (*self.center.tolist(), ux, uy, uz, vx, vy, vz)
         self._rb = float(0.5 * np.hypot(*s))

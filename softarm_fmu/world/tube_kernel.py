@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import BuildError
+from ..errors import BuildError, ParameterError
 from ..kernel_build import build, kernel_source
 
 __all__ = ["KIND_BOX", "KIND_RECT", "NAME", "PAR", "closest", "library", "lower_bounds", "source_path", "status"]
@@ -41,7 +41,7 @@ _D = ctypes.POINTER(ctypes.c_double)
 _I = ctypes.POINTER(ctypes.c_int)
 _L = ctypes.POINTER(ctypes.c_long)
 
-_status: dict[str, str] = {}
+_status: dict[str, Any] = {}
 
 
 def source_path() -> Path:
@@ -56,24 +56,17 @@ def library() -> Any:
         path = build(NAME)
         lib = ctypes.CDLL(str(path))
         fn = lib.softarm_tube_closest
+        bounds = lib.softarm_tube_bounds  # the same library's bound, for lower_bounds
     except (BuildError, OSError, AttributeError) as exc:
         _status["reason"] = f"{type(exc).__name__}: {exc}"
         return None
     fn.restype = ctypes.c_int
     fn.argtypes = [ctypes.c_long, _D, _D, _D, _D, _D, ctypes.c_long, _I, _D, ctypes.c_double, ctypes.c_double,
                    ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, _D, _L, _D]
+    bounds.restype = ctypes.c_int
+    bounds.argtypes = [ctypes.c_long, _D, _D, _D, _D, _D, ctypes.c_int, _D, ctypes.c_int, _D]
     _status["reason"] = f"loaded {path}"
-    return fn
-
-
-@functools.lru_cache(maxsize=1)
-def _bounds_fn() -> Any:
-    lib = library()
-    if lib is None:
-        return None
-    fn = ctypes.CDLL(str(build(NAME))).softarm_tube_bounds  # the same (already built) library
-    fn.restype = ctypes.c_int
-    fn.argtypes = [ctypes.c_long, _D, _D, _D, _D, _D, ctypes.c_int, _D, ctypes.c_int, _D]
+    _status["bounds"] = bounds
     return fn
 
 
@@ -86,10 +79,14 @@ def lower_bounds(bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.ndar
     ------
     BuildError
         Where the kernel is not available (:func:`status`).
+    ParameterError
+        Unless ``n`` is an integer >= 2.
     """
-    fn = _bounds_fn()
-    if fn is None:
+    if library() is None:
         raise BuildError(f"the tube kernel is not available: {status()}")
+    if int(n) != n or n < 2:
+        raise ParameterError(f"n must be an integer >= 2 (points of the arc), got {n!r}")
+    fn = _status["bounds"]
     kind, par = obstacle_parameters([obstacle])
     cfg = [np.ascontiguousarray(a, dtype=float).reshape(-1) for a in (bx, by, kappa, phi, l)]
     out = np.empty(len(cfg[0]))
