@@ -69,8 +69,9 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_lazy("softarm_fmu.fmu.validate:cli_validate"))
 
     p = sub.add_parser("run", help="co-simulate a navigation scenario with the plant FMU")
-    p.add_argument("scenario", help="built-in scenario name (fig5, fig6, fig7), a TOML path or an SSP archive "
-                                    "(FILE.ssp: run as the archive says)")
+    p.add_argument("scenario", help="built-in scenario name (fig5, fig6, fig7), a TOML path, an SSP archive "
+                                    "(FILE.ssp: run as the archive says) or a bench scene by the name softarm "
+                                    "bench and softarm sweep give it (bench-DIST-SEED, e.g. bench-paper-7)")
     p.add_argument("--controller", choices=["mfi", "efp"], default="mfi")
     p.add_argument("--fmi", choices=["2", "3"], default="2")
     _add_params(p)

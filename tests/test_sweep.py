@@ -146,6 +146,26 @@ def test_a_cell_recomputed_with_execute_gives_the_same_outcome(env_sweep: Path, 
     assert int(row["steps"]) == m["steps"] and float(row["final_error_m"]) == m["final_error_m"]
 
 
+@pytest.mark.parametrize("cell_seed", [(5, 1), (7, 2)])
+def test_a_cell_recomputed_with_softarm_run_of_the_scene_name(env_sweep: Path, fmu_paths, tmp_path,
+                                                              cell_seed) -> None:
+    """What a user types: ``softarm run bench-paper-SEED`` with the cell's values and mode."""
+    cell, seed = cell_seed
+    row = next(r for r in _read(env_sweep / "runs.csv") if int(r["cell"]) == cell and int(r["seed"]) == seed)
+    assert row["scene"] == f"bench-paper-{seed}"
+    out = tmp_path / "run"
+    assert main(["run", row["scene"], "--param", f"K_P={row['K_P']}", "--param", f"c={row['c']}", "--avoidance",
+                 row["avoidance"], "--no-plots", "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["scenario"] == row["scene"] and (row["success"] == "True") == bool(m["success"])
+    assert int(row["steps"]) == m["steps"] and float(row["final_error_m"]) == m["final_error_m"]
+
+
+def test_softarm_run_of_an_unknown_bench_distribution_names_it(capsys, fmu_paths) -> None:
+    assert main(["run", "bench-forest-3"]) == 2
+    assert "distribution 'forest'" in capsys.readouterr().err
+
+
 def test_the_heat_maps_draw_the_table(env_sweep: Path) -> None:
     cells = _read(env_sweep / "cells.csv")
     grids = json.loads((env_sweep / "heatmaps.json").read_text())
