@@ -59,9 +59,17 @@ def softarm(fmu_paths, *args: str, tmp: Path | None = None, timeout: float = 600
                           env=_env(fmu_paths, tmp), timeout=timeout, cwd=cwd)
 
 
+def _default_sigint() -> None:
+    # a test session started in the background of a non-interactive shell (``pytest &``)
+    # ignores SIGINT, and a child inherits that: Python then raises no KeyboardInterrupt
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(fmu_paths, *args: str, tmp: Path | None = None) -> subprocess.Popen:
+    """``python -m softarm_fmu.cli ARGS`` with SIGINT at its default, as from a terminal."""
     return subprocess.Popen([sys.executable, "-m", "softarm_fmu.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=_env(fmu_paths, tmp))
+                            stderr=subprocess.PIPE, text=True, env=_env(fmu_paths, tmp),
+                            preexec_fn=_default_sigint)
 
 
 def one_line(err: str) -> str:
