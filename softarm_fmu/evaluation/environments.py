@@ -308,12 +308,10 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
     """
     if not (isinstance(a, (Sphere, Rectangle, Box)) and isinstance(b, (Sphere, Rectangle, Box))):
         return obstacle_gap(a, b) >= min_gap
-    centre = math.dist(a.center.tolist(), b.center.tolist())
-    if centre - a.bounding_radius - b.bounding_radius >= min_gap + GAP_SLACK:
-        return True
-    near = centre - (a.radius if isinstance(a, Sphere) else 0.0) - (b.radius if isinstance(b, Sphere) else 0.0)
-    if max(near, 0.0) < min_gap - GAP_SLACK:
-        return False
+    by_centres = _gap_by_centres(a.center.tolist(), a.bounding_radius, a.radius if isinstance(a, Sphere) else 0.0,
+                                 b, min_gap)
+    if by_centres is not None:
+        return by_centres
     if not (isinstance(a, Sphere) or isinstance(b, Sphere)):
         lower, upper = _polytope_gap_bounds(a, b, below=min_gap - GAP_SLACK)
         if upper < min_gap - GAP_SLACK:
@@ -321,6 +319,20 @@ def gap_at_least(a: Any, b: Any, min_gap: float) -> bool:
         if lower >= min_gap + GAP_SLACK:
             return True
     return obstacle_gap(a, b) >= min_gap
+
+
+def _gap_by_centres(ca: list[float], bound_a: float, core_a: float, b: Any, min_gap: float) -> bool | None:
+    """The centres' part of :func:`gap_at_least` for an obstacle ``a`` given by its centre ``ca``,
+    bounding radius and sphere radius (``core_a``, 0 for a polytope) and a sphere, rectangle or
+    box ``b``: ``True`` or ``False`` where the bounds of the centres' distance decide, else
+    ``None``."""
+    centre = math.dist(ca, b.center.tolist())
+    if centre - bound_a - b.bounding_radius >= min_gap + GAP_SLACK:
+        return True
+    near = centre - core_a - (b.radius if isinstance(b, Sphere) else 0.0)
+    if max(near, 0.0) < min_gap - GAP_SLACK:
+        return False
+    return None
 
 
 #: Alternating projections of :func:`_polytope_gap_bounds` from each centre.
@@ -397,9 +409,16 @@ def _lateral(psi: float) -> np.ndarray:
     return lat
 
 
-def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, goal: np.ndarray,
-                    psi: float, kind: str | None = None) -> tuple[Any, str]:
-    """One obstacle of the ``paper`` distribution on the way from ``tip0`` to ``goal``.
+#: One drawn obstacle before it is built: ``(kind, class, constructor arguments, bounding
+#: radius, sphere radius or 0)`` (:func:`_paper_draw`, :func:`_build`).
+Draw = tuple[str, type, tuple, float, float]
+
+
+def _paper_draw(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, goal: np.ndarray,
+                psi: float, kind: str | None = None) -> Draw:
+    """The numbers of one obstacle of the ``paper`` distribution on the way from ``tip0`` to
+    ``goal``, drawn, not yet built (:func:`_build` builds it): a draw the placed obstacles'
+    centres reject (:func:`_crowded`, most of them) is never built.
 
     ``kind`` given: that kind (the ``mixed`` distribution has drawn it already).
     """
@@ -407,24 +426,55 @@ def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray,
     if kind is None:
         kind = spec.kinds[int(rng.integers(len(spec.kinds)))]
     s = _uniform(rng, *spec.along)
-    on_path = tip0 + s * (goal - tip0) + rng.normal(0.0, spec.lateral_sigma) * lat
+    # tip0 + s * (goal - tip0) + N(0, sigma) * lat, coordinate by coordinate (the same operations)
+    t0x, t0y, t0z = tip0.tolist()
+    gx, gy, gz = goal.tolist()
+    off = rng.normal(0.0, spec.lateral_sigma)
+    lx, ly, lz = lat.tolist()
+    px, py, pz = t0x + s * (gx - t0x) + off * lx, t0y + s * (gy - t0y) + off * ly, t0z + s * (gz - t0z) + off * lz
     if kind == "wall":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
         w = _uniform(rng, *spec.wall_width)
-        c = np.array([on_path[0], on_path[1], 0.5 * spec.wall_top])
-        return Rectangle(c, u, v, np.array([w, spec.wall_top])), kind
+        return (kind, Rectangle, (np.array([px, py, 0.5 * spec.wall_top]), u, v, np.array([w, spec.wall_top])),
+                Rectangle.bounding_radius_of(w, spec.wall_top), 0.0)
     if kind == "plate":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
         w = _uniform(rng, *spec.plate_width)
         h = _uniform(rng, *spec.plate_height)
-        lower = on_path[2] - _uniform(rng, *spec.plate_dip)
-        c = np.array([on_path[0], on_path[1], lower + 0.5 * h])
-        return Rectangle(c, u, v, np.array([w, h])), kind
+        lower = pz - _uniform(rng, *spec.plate_dip)
+        return (kind, Rectangle, (np.array([px, py, lower + 0.5 * h]), u, v, np.array([w, h])),
+                Rectangle.bounding_radius_of(w, h), 0.0)
     if kind == "sphere":
-        rad = _uniform(rng, *spec.sphere_radius)
-        c = on_path + np.array([0.0, 0.0, _uniform(rng, *spec.sphere_lift) * rad])
-        return Sphere(c, float(rad)), kind
+        rad = float(_uniform(rng, *spec.sphere_radius))
+        # on_path + (0, 0, lift * rad): + 0.0 in x and y as numpy adds it
+        return (kind, Sphere, (np.array([px + 0.0, py + 0.0, pz + _uniform(rng, *spec.sphere_lift) * rad]), rad),
+                rad, rad)
     raise ParameterError(f"obstacle kind {kind!r}: expected 'wall', 'plate' or 'sphere'")
+
+
+def _build(draw: Draw) -> tuple[Any, str]:
+    """The obstacle of a :data:`Draw`, and its kind."""
+    kind, cls, args = draw[0], draw[1], draw[2]
+    return cls(*args), kind
+
+
+def _crowded(draw: Draw, placed: list[Any], min_gap: float) -> bool:
+    """``True`` if the centres alone put the drawn obstacle closer than ``min_gap`` to one of those
+    ``placed`` (:func:`_gap_by_centres`): then :func:`_fits` rejects it, whatever else holds."""
+    if not placed:
+        return False
+    c = draw[2][0].tolist()
+    return any(_gap_by_centres(c, draw[3], draw[4], p, min_gap) is False for p in placed)
+
+
+def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, goal: np.ndarray,
+                    psi: float, kind: str | None = None) -> tuple[Any, str]:
+    """One obstacle of the ``paper`` distribution on the way from ``tip0`` to ``goal``
+    (:func:`_paper_draw`, built).
+
+    ``kind`` given: that kind (the ``mixed`` distribution has drawn it already).
+    """
+    return _build(_paper_draw(rng, spec, tip0, goal, psi, kind))
 
 
 def _body_obstacle(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, goal: np.ndarray,
@@ -532,9 +582,13 @@ def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, bod
     kinds: list[str] = []
     for _k in range(int(rng.integers(spec.n_obstacles[0], spec.n_obstacles[1] + 1))):
         for _t in range(OBSTACLE_TRIES):
-            ob, kind = _paper_obstacle(rng, spec, tip0, goal, psi)
+            draw = _paper_draw(rng, spec, tip0, goal, psi)
+            kind = draw[0]
             if kind == "wall" and kinds.count("wall") >= spec.max_walls:
                 continue
+            if _crowded(draw, obstacles, spec.min_gap):  # what _fits would say, without building it
+                continue
+            ob, _ = _build(draw)
             if not _fits(ob, obstacles, keep_out, tip0, r, spec.min_gap):
                 continue
             obstacles.append(ob)

@@ -355,7 +355,12 @@ class Rectangle(Obstacle):
         self.normal = np.array([uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx])
         self._h = (0.5 * sl[0], 0.5 * sl[1])
         self._cuv = (*self.center.tolist(), ux, uy, uz, vx, vy, vz)
-        self._rb = float(0.5 * np.hypot(*s))
+        self._rb = Rectangle.bounding_radius_of(*sl)
+
+    @staticmethod
+    def bounding_radius_of(width: float, height: float) -> float:
+        """The bounding radius of a rectangle of that size, half its diagonal (before it is built)."""
+        return float(0.5 * np.hypot(width, height))
 
     @property
     def bounding_radius(self) -> float:
