@@ -176,8 +176,6 @@ def main(argv: list[str] | None = None) -> int:
             if ex == "pool":
                 kw["workers"] = workers = args.workers
             elif ex == "dask":
-                if engine != "python":
-                    continue  # the Dask workers receive the plant FMU only
                 import distributed
 
                 from softarm_fmu.studies.dask_runner import _local_cluster

@@ -451,11 +451,6 @@ def test_engine_c_refuses_a_mode_softarmnav_lacks(fmu_paths, monkeypatch) -> Non
     bench.check_engine("c", ("tip",))  # tip mode needs nothing new
 
 
-def test_engine_c_through_dask_is_refused(fmu_paths) -> None:
-    with pytest.raises(ParameterError, match="not through Dask"):
-        bench.run_bench([0], fmu_paths[2], progress=False, engine="c", dask=object(), nav_fmu="x.fmu")
-
-
 def test_cli_bench_engine_c(tmp_path: Path, fmu_paths, capsys, monkeypatch) -> None:
     """``softarm bench --engine c`` writes the python engine's runs.csv (timings aside); body mode is
     refused with one line while SoftArmNav lacks it (exit 2, nothing written)."""

@@ -102,8 +102,44 @@ def test_fmu_is_shipped_as_bytes_once_per_worker(fmu_paths, process_cluster) -> 
         here = str(Path(fmu_paths[2]).resolve())
         assert len(files) == 2
         for per_worker in files.values():
-            assert len(per_worker) <= 1  # one copy per worker process, none of them the client's file
-            assert all(p != here and Path(p).name == Path(here).name for p in per_worker.values())
+            plant = [p for p in per_worker.values() if Path(p).name == Path(here).name]
+            assert len(plant) <= 1 and here not in plant  # one copy per worker process, not the client's file
+
+
+@pytest.fixture(scope="module")
+def nav_fmu() -> Path:
+    from softarm_fmu.fmu.nav_build import build_nav_fmu
+
+    return build_nav_fmu(2, os.environ.get("SOFTARM_TEST_FMU_DIR") or None)
+
+
+def test_engine_c_on_dask_ships_both_fmus_and_gives_the_serial_rows(fmu_paths, process_cluster, serial_rows,
+                                                                    nav_fmu) -> None:
+    """``--engine c --dask``: the worker processes receive the controller FMU with the plant's, as
+    bytes (their copies, not the client's files), and the rows are the serial Python engine's
+    (tip mode: the C controller repeats its arithmetic)."""
+    from softarm_fmu.studies.dask_runner import worker_fmu_files
+
+    with distributed.Client(process_cluster) as client:
+        client.wait_for_workers(2)
+        rows = bench.run_bench(range(10), fmu_paths[2], progress=False, engine="c", nav_fmu=nav_fmu,
+                               dask=DaskOptions(client=client))
+        files = client.run(worker_fmu_files)
+    assert all(r.get("error") is None for r in rows), [r["error"] for r in rows if r.get("error")]
+    assert _stable(rows) == _stable(serial_rows)
+    names = {Path(fmu_paths[2]).name, Path(nav_fmu).name}
+    mine = {str(Path(fmu_paths[2]).resolve()), str(Path(nav_fmu).resolve())}
+    assert any({Path(p).name for p in per.values()} == names for per in files.values()), files
+    assert all(p not in mine for per in files.values() for p in per.values())
+
+
+def test_sweep_engine_c_on_dask_equals_serial(fmu_paths, thread_client, nav_fmu) -> None:
+    axes = sweep.parse_axes(["K_P=4,10"])
+    kw = dict(controller="mfi", env="paper", seeds=2, duration=8.0, progress=False, engine="c", nav_fmu=nav_fmu)
+    one = sweep.run_sweep(axes, fmu_paths[2], **kw)
+    two = sweep.run_sweep(axes, fmu_paths[2], dask=DaskOptions(client=thread_client), **kw)
+    assert len(one) == 4 and _stable(one) == _stable(two)
+    assert all(r.get("error") is None for r in two)
 
 
 def test_killing_a_worker_mid_study_loses_no_row(fmu_paths, process_cluster) -> None:

@@ -285,5 +285,3 @@ def test_engine_c_gives_the_python_rows(fmu_paths) -> None:
     strip = [[{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows] for rows in (py, c)]
     assert len(py) == 4 and strip[0] == strip[1]
     assert py[0]["final_error_m"] != py[2]["final_error_m"]  # the cells differ
-    with pytest.raises(ParameterError, match="not through Dask"):
-        sweep.run_sweep(axes, fmu_paths[2], engine="c", nav_fmu=nav, dask=object(), **kw)

@@ -651,8 +651,8 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     give paired rows on the same seeds).
     ``engine``: ``"python"`` (the Python controller) or ``"c"`` (the controller FMU
     SoftArmNav in its place, :func:`check_engine`; ``nav_fmu`` that FMU, default the built
-    one of the plant's FMI version).  The C controller repeats the Python one's arithmetic,
-    so in tip mode the rows are the same.
+    one of the plant's FMI version; with ``dask`` shipped to the workers with the plant's).
+    The C controller repeats the Python one's arithmetic, so in tip mode the rows are the same.
     ``reference=True`` adds a :data:`REFERENCE` run per seed (MFI, obstacles
     removed: is the goal reachable at all?).  ``workers > 1`` runs them in a
     pool of spawned processes (:func:`effective_workers`: no more than runs or
@@ -663,16 +663,13 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     Raises
     ------
     ParameterError
-        For an unknown distribution, controller, mode or engine, ``workers < 1``, the ``c``
-        engine in a mode SoftArmNav lacks or through Dask.
+        For an unknown distribution, controller, mode or engine, ``workers < 1`` or the ``c``
+        engine in a mode SoftArmNav lacks.
     """
     resolve_spec(distribution)
     check_engine(engine, modes)
     nav_path = None
     if engine == "c":
-        if dask is not None:
-            raise ParameterError("--engine c runs in this process or a --workers pool, not through Dask "
-                                 "(the Dask workers receive the plant FMU only)")
         nav_path = str(nav_fmu) if nav_fmu is not None else str(default_nav_fmu(fmu))
     if not isinstance(workers, numbers.Integral) or workers < 1:
         raise ParameterError(f"workers = {workers!r}: expected an integer >= 1")
@@ -701,7 +698,8 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     if dask is not None:  # the same run_one through dask.distributed (studies/executors.py)
         from .executors import run_bench_tasks
 
-        return sorted(run_bench_tasks(tasks, ctrls, fmu, params, dask, progress, f"bench ({distribution})"), key=key)
+        return sorted(run_bench_tasks(tasks, ctrls, fmu, params, dask, progress, f"bench ({distribution})",
+                                      nav_fmu=nav_path), key=key)
     rows: list[dict[str, Any]] = []
     bar = None
     if progress:
@@ -831,8 +829,6 @@ def cli_bench(args: argparse.Namespace) -> int:
     check_engine(engine, modes)  # before building the controller FMU or running anything
     nav = None
     if engine == "c":
-        if dask_options(args) is not None:
-            raise ParameterError("--engine c runs in this process or a --workers pool, not through Dask")
         from ..fmu.nav_build import build_nav_fmu
 
         nav = build_nav_fmu(int(args.fmi))

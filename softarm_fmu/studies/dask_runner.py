@@ -2,7 +2,7 @@
 
 Client side: :func:`run_dask` connects (a LocalCluster on the loopback interface, an
 existing scheduler, or a given client), registers an :class:`FMUPlugin` that carries
-the ``.fmu`` file's bytes, submits the runs in chunks (:func:`chunk_size`: a few dozen
+the bytes of the ``.fmu`` files (the plant's, and the controller's of ``--engine c``), submits the runs in chunks (:func:`chunk_size`: a few dozen
 runs per Dask task, ``retries``), and collects the rows with ``as_completed``.  Worker side: the plugin writes the bytes to a temporary file of
 the worker process once (also on a worker started later, e.g. after one died); each
 task then runs :func:`softarm_fmu.studies.executors.call_task`, the code every executor
@@ -51,29 +51,35 @@ def _materialise(data: bytes, digest: str, name: str) -> str:
 
 
 class FMUPlugin(WorkerPlugin):
-    """Dask worker plugin carrying an FMU's bytes; writes them to a local file once per worker process."""
+    """Dask worker plugin carrying the bytes of a study's FMUs (the plant's first); writes each
+    to a local file once per worker process."""
 
     idempotent = True
 
-    def __init__(self, data: bytes, name: str) -> None:
-        self.data = bytes(data)
-        self.digest = hashlib.sha256(self.data).hexdigest()
-        self.fmu_name = Path(name).name
-        self.name = f"softarm-fmu-{self.digest[:16]}"
+    def __init__(self, files: Sequence[tuple[bytes, str]]) -> None:
+        if not files:
+            raise ParameterError("FMUPlugin needs at least one file")
+        self.files = [(data, hashlib.sha256(data).hexdigest(), Path(name).name) for data, name in files]
+        self.digests = tuple(d for _, d, _ in self.files)
+        self.name = "softarm-fmu-" + (self.digests[0] if len(self.digests) == 1 else
+                                      hashlib.sha256(" ".join(self.digests).encode()).hexdigest())[:16]
 
     def setup(self, worker: Any = None) -> None:
-        _materialise(self.data, self.digest, self.fmu_name)
+        for data, digest, name in self.files:
+            _materialise(data, digest, name)
 
     def teardown(self, worker: Any = None) -> None:
         pass
 
 
-def _dask_call(fn: TaskFn, init: InitFn | None, error_row: ErrorRowFn, digest: str,
+def _dask_call(fn: TaskFn, init: InitFn | None, error_row: ErrorRowFn, digests: tuple[str, ...],
                params: tuple, fmu_label: str, items: list) -> list[tuple[int, dict]]:
-    path = _FMU_FILES.get(digest)
-    if path is None or not os.path.exists(path):  # raise: the task is retried (elsewhere)
-        raise RuntimeError(f"FMU {digest[:12]} is not on this worker (its plugin did not run)")
-    _ensure_init(init, path, params)
+    paths = [_FMU_FILES.get(d) for d in digests]
+    missing = [d[:12] for d, p in zip(digests, paths) if p is None or not os.path.exists(p)]
+    if missing:  # raise: the task is retried (elsewhere)
+        raise RuntimeError(f"FMU {', '.join(missing)} is not on this worker (its plugin did not run)")
+    path = str(paths[0])
+    _ensure_init(init, path, params, [str(p) for p in paths[1:]])
     out = []
     for i, task in items:
         row = call_task(fn, task, error_row)
@@ -148,10 +154,10 @@ def _local_cluster(opts: DaskOptions) -> Any:
 
 def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], init: InitFn | None,
              error_row: ErrorRowFn, opts: DaskOptions, progress: bool = True, desc: str = "runs",
-             on_row: Callable[[int, dict], None] | None = None) -> list[dict]:
-    """Run every task on the cluster of ``opts``; the rows in task order (see the module docstring)."""
-    data = Path(fmu).read_bytes()
-    plugin = FMUPlugin(data, Path(fmu).name)
+             on_row: Callable[[int, dict], None] | None = None, files: Sequence[str | Path] = ()) -> list[dict]:
+    """Run every task on the cluster of ``opts``; the rows in task order (see the module docstring).
+    ``files``: further FMUs shipped with ``fmu`` (see :func:`~softarm_fmu.studies.executors.run_tasks`)."""
+    plugin = FMUPlugin([(Path(f).read_bytes(), Path(f).name) for f in (fmu, *files)])
     label = str(Path(fmu).resolve())
     cluster = client = None
     registered = False
@@ -172,7 +178,7 @@ def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], in
         run_id = uuid.uuid4().hex[:10]
         size = chunk_size(len(tasks), sum(client.nthreads().values()))
         chunks = [list(enumerate(tasks))[a:a + size] for a in range(0, len(tasks), size)]
-        futures = [client.submit(_dask_call, fn, init, error_row, plugin.digest, tuple(params), label, items,
+        futures = [client.submit(_dask_call, fn, init, error_row, plugin.digests, tuple(params), label, items,
                                  key=f"softarm-runs-{run_id}-{c}", retries=int(opts.retries), pure=False)
                    for c, items in enumerate(chunks)]
         index = {f.key: c for c, f in enumerate(futures)}

@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 TaskFn = Callable[[Any], dict]
-InitFn = Callable[[str, list], None]
+InitFn = Callable[..., None]  # init(fmu_path, params, *file_paths)
 ErrorRowFn = Callable[[Any, BaseException], dict]
 
 
@@ -99,11 +99,11 @@ class DaskOptions:
 
 # --------------------------------------------------------------------------- worker side
 
-def _ensure_init(init: InitFn | None, path: str, params: Sequence[str]) -> None:
+def _ensure_init(init: InitFn | None, path: str, params: Sequence[str], files: Sequence[str] = ()) -> None:
     # called before every task: cheap (load_fmu caches the extracted FMU per process), and
     # right even when several studies share one process (Dask workers as threads, tests)
     if init is not None:
-        init(path, list(params))
+        init(path, list(params), *files)
 
 
 def call_task(fn: TaskFn, task: Any, error_row: ErrorRowFn) -> dict:
@@ -114,8 +114,8 @@ def call_task(fn: TaskFn, task: Any, error_row: ErrorRowFn) -> dict:
         return error_row(task, exc)
 
 
-def _pool_init(init: InitFn | None, path: str, params: list) -> None:
-    _ensure_init(init, path, params)
+def _pool_init(init: InitFn | None, path: str, params: list, files: list) -> None:
+    _ensure_init(init, path, params, files)
 
 
 def _pool_call(item: tuple) -> tuple[int, dict]:
@@ -137,18 +137,23 @@ def _bar(progress: bool, total: int, desc: str) -> Any:
 def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequence[str] = (), *,
               init: InitFn | None, error_row: ErrorRowFn, workers: int = 1,
               dask: DaskOptions | None = None, progress: bool = True, desc: str = "runs",
-              on_row: Callable[[int, dict], None] | None = None) -> list[dict]:
+              on_row: Callable[[int, dict], None] | None = None,
+              files: Sequence[str | Path] = ()) -> list[dict]:
     """Run ``fn`` on every task and return the rows in task order.
 
     Parameters
     ----------
     fn, init, error_row
         Module-level functions (they are pickled by reference): the task function, the
-        per-process initialiser ``init(fmu_path, params)`` and the error row of a task.
+        per-process initialiser ``init(fmu_path, params, *file_paths)`` and the error row of a task.
     fmu : path
         The ``.fmu`` file (shipped as bytes to Dask workers).
     params : sequence of str
         Passed to ``init``.
+    files : sequence of paths
+        Further files the tasks need (the controller FMU of ``--engine c``), shipped to Dask
+        workers as ``fmu`` is; ``init`` receives their paths in this process (serial, pool)
+        or on the worker (Dask) after ``params``.
     workers : int
         Without ``dask``: 1 serial, K > 1 a spawned pool of K processes.
     dask : DaskOptions, optional
@@ -163,12 +168,12 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
         require_dask()
         from .dask_runner import run_dask
 
-        return run_dask(fn, tasks, fmu, params, init, error_row, dask, progress, desc, on_row)
+        return run_dask(fn, tasks, fmu, params, init, error_row, dask, progress, desc, on_row, files=files)
     rows: list[dict | None] = [None] * len(tasks)
     bar = _bar(progress, len(tasks), desc)
     try:
         if workers == 1 or len(tasks) <= 1:
-            _ensure_init(init, str(fmu), params)
+            _ensure_init(init, str(fmu), params, [str(f) for f in files])
             for i, t in enumerate(tasks):
                 rows[i] = call_task(fn, t, error_row)
                 if on_row is not None:
@@ -180,7 +185,7 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
 
             ctx = mp.get_context("spawn")
             items = [(fn, error_row, i, t) for i, t in enumerate(tasks)]
-            with ctx.Pool(workers, initializer=_pool_init, initargs=(init, str(fmu), list(params))) as pool:
+            with ctx.Pool(workers, initializer=_pool_init, initargs=(init, str(fmu), list(params), [str(f) for f in files])) as pool:
                 for i, row in pool.imap_unordered(_pool_call, items, chunksize=1):
                     rows[i] = row
                     if on_row is not None:
@@ -211,15 +216,17 @@ def bench_error_row(task: Sequence[Any], exc: BaseException) -> dict:
 
 
 def run_bench_tasks(tasks: Sequence[Any], ctrls: Sequence[str], fmu: str | Path, params: Sequence[str],
-                    dask: DaskOptions, progress: bool = True, desc: str = "bench") -> list[dict]:
-    """``run_bench(..., dask=...)``: :func:`softarm_fmu.studies.bench.run_one` on every task through Dask.
+                    dask: DaskOptions, progress: bool = True, desc: str = "bench",
+                    nav_fmu: str | Path | None = None) -> list[dict]:
+    """``run_bench(..., dask=...)``: :func:`softarm_fmu.studies.bench.run_one` on every task through Dask
+    (``nav_fmu``: the controller FMU of ``--engine c``, shipped with the plant's).
 
     Rows sorted as the serial bench sorts them (seed, then the controllers' order).
     """
     from . import bench
 
     rows = run_tasks(bench.run_one, tasks, fmu, params, init=bench._init_worker, error_row=bench_error_row,
-                     dask=dask, progress=progress, desc=desc)
+                     dask=dask, progress=progress, desc=desc, files=() if nav_fmu is None else (nav_fmu,))
     order = {c: i for i, c in enumerate(ctrls)}
     rows.sort(key=lambda r: (r["seed"] if isinstance(r["seed"], int) else -1, order.get(r["controller"], 99)))
     return rows

@@ -220,13 +220,13 @@ class SweepTask:
 _STATE: dict[str, Any] = {}
 
 
-def _init(fmu_path: str, params: list) -> None:
-    """Load the plant FMU; ``params`` ``[nav_path]``: the SoftArmNav FMU of ``--engine c`` too."""
+def _init(fmu_path: str, params: list, nav_path: str | None = None) -> None:
+    """Load the plant FMU, and the SoftArmNav FMU ``nav_path`` of ``--engine c``."""
     from ..fmi import load_fmu
 
     _STATE["fmu"] = load_fmu(fmu_path)
-    if params:
-        _STATE["nav"] = load_fmu(params[0])
+    if nav_path is not None:
+        _STATE["nav"] = load_fmu(nav_path)
 
 
 def _scene(task: SweepTask) -> tuple[Any, tuple[str, ...]]:
@@ -316,7 +316,7 @@ def run_sweep(axes: Sequence[Axis], fmu: str | Path, *, controller: str = "mfi",
     ``scenario`` (a name, TOML path or Scenario) or ``env`` (a distribution, with ``seeds``).
     ``engine`` ``"c"``: the controller FMU SoftArmNav (``nav_fmu``, default the built one of the
     plant's FMI version) in place of the Python controller, as ``softarm bench --engine c``
-    (:func:`softarm_fmu.studies.bench.run_bench`); not through Dask.  ``avoidance``: ``"tip"``
+    (:func:`softarm_fmu.studies.bench.run_bench`), also through Dask.  ``avoidance``: ``"tip"``
     (the paper's, the default) or ``"body"`` (docs/body_avoidance.md) for every run; a cell is
     recomputed by ``softarm run SCENE --param ... --avoidance`` of the same mode.
     """
@@ -340,15 +340,12 @@ def run_sweep(axes: Sequence[Axis], fmu: str | Path, *, controller: str = "mfi",
         scenario = load_scenario(scenario)
     if controller not in ("mfi", "efp"):
         raise ParameterError(f"controller {controller!r} is not one of 'mfi', 'efp'")
-    init_params: tuple[str, ...] = ()
-    if engine == "c":
-        if dask is not None:
-            raise ParameterError("--engine c runs in this process or a --workers pool, not through Dask "
-                                 "(the Dask workers receive the plant FMU only)")
-        init_params = (str(nav_fmu) if nav_fmu is not None else str(default_nav_fmu(fmu)),)
+    files: tuple[str, ...] = ()
+    if engine == "c":  # the controller FMU too (shipped to Dask workers with the plant's)
+        files = (str(nav_fmu) if nav_fmu is not None else str(default_nav_fmu(fmu)),)
     tasks = make_tasks(axes, controller, scenario, env, seeds, duration, engine, avoidance)
-    return run_tasks(run_sweep_one, tasks, fmu, init_params, init=_init, error_row=sweep_error_row,
-                     workers=workers, dask=dask, progress=progress, desc="sweep")
+    return run_tasks(run_sweep_one, tasks, fmu, (), init=_init, error_row=sweep_error_row,
+                     workers=workers, dask=dask, progress=progress, desc="sweep", files=files)
 
 
 def summarise_cells(rows: Sequence[dict[str, Any]], axes: Sequence[Axis]) -> list[dict[str, Any]]:
@@ -596,8 +593,6 @@ def cli_sweep(args: argparse.Namespace) -> int:
         from .bench import check_engine
 
         check_engine(engine, (avoidance,))
-        if dask is not None:
-            raise ParameterError("--engine c runs in this process or a --workers pool, not through Dask")
         nav = build_nav_fmu(fmi)
     rows = run_sweep(axes, fmu, controller=str(args.controller), scenario=scenario, env=env, seeds=seeds,
                      duration=duration, workers=workers, dask=dask, progress=True, engine=engine, nav_fmu=nav,
