@@ -3,6 +3,7 @@ when a worker dies, a run that raises is a row with its error.  Clusters listen 
 from __future__ import annotations
 
 import csv
+import json
 import logging
 import os
 import signal
@@ -193,14 +194,20 @@ def test_sweep_on_dask_equals_serial(fmu_paths, thread_client) -> None:
     assert len(one) == 8 and _stable(one) == _stable(two)
 
 
-def test_cli_bench_scheduler_address(tmp_path: Path, fmu_paths, process_cluster) -> None:
-    """``softarm bench --scheduler tcp://127.0.0.1:PORT`` writes the serial bench's rows."""
+def test_cli_bench_scheduler_address(tmp_path: Path, fmu_paths, process_cluster, capsys) -> None:
+    """``softarm bench --scheduler tcp://127.0.0.1:PORT`` writes the serial bench's rows, and says
+    (summary, last lines) that it ran on that cluster, not "with 1 worker"."""
     from softarm_fmu.cli import main
 
     addr = process_cluster.scheduler_address
     assert addr.startswith("tcp://127.0.0.1:")
     assert main(["bench", "--seeds", "2", "--out", str(tmp_path / "serial")]) == 0
+    capsys.readouterr()
     assert main(["bench", "--seeds", "2", "--scheduler", addr, "--out", str(tmp_path / "dask")]) == 0
+    assert f"(dask {addr})" in capsys.readouterr().out
+    summary = json.loads((tmp_path / "dask" / "summary.json").read_text())
+    assert summary["executor"] == f"dask {addr}" and summary["workers_used"] is None
+    assert json.loads((tmp_path / "serial" / "summary.json").read_text())["executor"] == "serial"
 
     def read(p: Path) -> list[dict]:
         with open(p / "runs.csv") as fh:

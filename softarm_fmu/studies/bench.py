@@ -19,7 +19,9 @@ duration ``ceil(2.5 |goal - start tip| / v_d + 10 s)``, still moving).
 ``summary.json`` / the printed summary give per controller the success rate
 with its Wilson 95 % interval, the failure causes, the success per obstacle
 class and the number of runs that reached every goal *but* collided (the
-claim that MFI never collides where it reports reaching the goal).
+claim that MFI never collides where it reports reaching the goal); ``summary.json`` also
+how the bench ran (``executor``: ``serial``, ``K processes`` or the Dask cluster; ``engine``,
+``wall_time_s``).
 
 ``--engine c`` runs the controller FMU SoftArmNav (:mod:`softarm_fmu.sim.pair`,
 :class:`~softarm_fmu.sim.pair.NavFMUController`) in place of the Python controller, under
@@ -770,6 +772,7 @@ def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (),
     ``summary.json``).
     """
     from ..outdir import check_out_dir, json_safe, staged_dir
+    from .executors import describe_executor
 
     out = Path(out)
     check_out_dir(out, allowed=BENCH_FILES)
@@ -788,8 +791,9 @@ def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (),
         (stage / "environments.json").write_text(json.dumps(json_safe(envs), indent=1, allow_nan=False) + "\n")
         write_csv(rows, stage / "runs.csv")
         summary = summarise(rows)
+        used = 1 if workers <= 1 else effective_workers(workers, len(rows))
         summary.update(seeds=n, distribution=distribution, workers=workers, modes=list(modes), engine=engine,
-                       workers_used=1 if workers <= 1 else effective_workers(workers, len(rows)),
+                       executor=describe_executor(dask, used), workers_used=None if dask is not None else used,
                        fmi=int(fmi), params=list(params), wall_time_s=wall,
                        steps_total=int(sum(int(r.get("steps") or 0) for r in rows)))
         (stage / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
@@ -845,11 +849,11 @@ def cli_bench(args: argparse.Namespace) -> int:
     # import turns into an ImportError ("initialization failed"), not a KeyboardInterrupt
     import scipy.stats  # noqa: F401
 
+    dask = dask_options(args)  # --dask / --scheduler, else None
     try:
         summary = bench_to_dir(n, out, fmu, params, workers, int(args.fmi), distribution,
                                progress=sys.stderr.isatty(),  # a bar only for a person watching
-                               dask=dask_options(args),  # --dask / --scheduler, else None
-                               modes=modes, controllers=controllers, engine=engine, nav_fmu=nav)
+                               dask=dask, modes=modes, controllers=controllers, engine=engine, nav_fmu=nav)
     except (KeyboardInterrupt, RunInterrupted):
         raise RunInterrupted(f"the workers were stopped; {out} is as it was", None) from None
     try:
@@ -857,7 +861,7 @@ def cli_bench(args: argparse.Namespace) -> int:
               + ("; controller: the SoftArmNav FMU (--engine c)" if engine == "c" else ""))
         print(format_summary(summary))
         print(f"{runs} runs, {summary['steps_total']} steps in {summary['wall_time_s']:.1f} s "
-              f"with {workers} worker(s)")
+              f"({summary['executor']})")
         print(f"per-run metrics: {out / 'runs.csv'}; summary: {out / 'summary.json'}; "
               f"environments: {out / 'environments.json'}")
     except KeyboardInterrupt:

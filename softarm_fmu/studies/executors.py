@@ -232,6 +232,14 @@ def run_bench_tasks(tasks: Sequence[Any], ctrls: Sequence[str], fmu: str | Path,
     return rows
 
 
+def describe_executor(dask: DaskOptions | None, workers: int) -> str:
+    """How a study ran, for its summary and its last line: ``"serial"``, ``"K processes"``,
+    ``"dask LocalCluster(K)"`` or ``"dask tcp://HOST:PORT"`` (the cluster's own workers)."""
+    if dask is not None:
+        return "dask " + (dask.scheduler or f"LocalCluster({dask.workers})")
+    return "serial" if workers <= 1 else f"{workers} processes"
+
+
 def dask_options(args: Any) -> DaskOptions | None:
     """The :class:`DaskOptions` of a command line's ``--dask``/``--scheduler``/``--workers``, else ``None``."""
     scheduler = getattr(args, "scheduler", None)

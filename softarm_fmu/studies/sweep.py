@@ -56,7 +56,7 @@ from typing import Any, Sequence
 
 from ..errors import ParameterError, SoftArmError
 from ..evaluation.metrics import wilson_interval
-from .executors import DaskOptions, error_message, run_tasks
+from .executors import DaskOptions, describe_executor, error_message, run_tasks
 
 __all__ = [
     "Axis",
@@ -598,8 +598,7 @@ def cli_sweep(args: argparse.Namespace) -> int:
                      duration=duration, workers=workers, dask=dask, progress=True, engine=engine, nav_fmu=nav,
                      avoidance=avoidance)
     wall = time.perf_counter() - t0
-    executor = ("dask " + (dask.scheduler or f"LocalCluster({dask.workers})") if dask is not None
-                else ("serial" if workers == 1 else f"{workers} processes"))
+    executor = describe_executor(dask, workers)
     meta = {"scene": scenario, "env": env, "seeds": seeds if env else None, "controller": str(args.controller),
             "fmi": fmi, "duration": duration, "executor": executor, "engine": engine, "avoidance": avoidance,
             "wall_time_s": wall}
