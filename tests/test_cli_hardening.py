@@ -105,6 +105,25 @@ def _wait_for_steps(proc: subprocess.Popen, seconds: float) -> None:
     assert proc.poll() is None, "the run ended before it could be interrupted"
 
 
+def _wait_for_stepping(proc: subprocess.Popen, settle: float = 2.0, timeout: float = 120.0) -> None:
+    """Wait until ``proc`` has loaded an FMU's binary (an extracted ``binaries/`` library in its
+    memory map), then ``settle`` seconds: the run is stepping then, however fast the machine
+    (the long scenario takes about 10 s here), and not still importing."""
+    maps = Path(f"/proc/{proc.pid}/maps")
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        assert proc.poll() is None, "the run ended before it could be interrupted"
+        try:
+            if "/binaries/" in maps.read_text():
+                break
+        except OSError:
+            pass
+        time.sleep(0.05)
+    else:
+        raise AssertionError(f"no FMU binary loaded after {timeout} s")
+    _wait_for_steps(proc, settle)
+
+
 def _extracted(tmp: Path) -> list[str]:
     """fmpy extraction folders (``tmp*`` holding a modelDescription.xml) in ``tmp``."""
     return sorted(p.name for p in tmp.iterdir() if p.is_dir() and (p / "modelDescription.xml").is_file())
@@ -119,7 +138,7 @@ def test_sigint_in_run_keeps_the_partial_recording_and_exits_130(fmu_paths, tmp_
     out.mkdir()
     (out / "snapshots.png").write_bytes(b"old picture")  # of an earlier run: must not survive
     proc = start(fmu_paths, "run", str(sc), "--fmu", str(fmu_paths[2]), "--out", str(out))
-    _wait_for_steps(proc, 10.0)
+    _wait_for_stepping(proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
@@ -188,8 +207,8 @@ def test_sigint_in_bench_stops_the_workers_and_leaves_the_old_result(fmu_paths, 
     first = softarm(fmu_paths, "bench", "--seeds", "1", "--out", str(out))
     assert first.returncode == 0, first.stderr
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    # 300 seeds take about a minute: the interrupt after 8 s lands while the pool runs
-    proc = start(fmu_paths, "bench", "--seeds", "300", "--workers", "2", "--out", str(out), tmp=private)
+    # 1000 seeds take about 40 s here: the interrupt after 8 s lands while the pool runs
+    proc = start(fmu_paths, "bench", "--seeds", "1000", "--workers", "2", "--out", str(out), tmp=private)
     _wait_for_steps(proc, 8.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
@@ -341,7 +360,7 @@ def test_sigterm_of_run_removes_the_extracted_fmu(fmu_paths, tmp_path: Path) -> 
     private.mkdir()
     sc = _write(tmp_path, "long.toml", LONG)
     proc = start(fmu_paths, "run", str(sc), "--fmu", str(fmu_paths[2]), "--out", str(tmp_path / "o"), tmp=private)
-    _wait_for_steps(proc, 5.0)
+    _wait_for_stepping(proc, settle=1.0)
     assert len(_extracted(private)) == 1
     proc.send_signal(signal.SIGTERM)
     proc.communicate(timeout=60)
