@@ -195,26 +195,32 @@ def test_gap_at_least_decides_as_obstacle_gap() -> None:
     assert checked > 1000
 
 
-def test_a_crowded_draw_is_one_fits_rejects() -> None:
-    """The paper sampler skips building a draw the placed obstacles' centres reject: each such
-    draw, built, is rejected by _fits (so skipping it changes no scene), and a good share of the
-    draws is skipped (the check is not vacuous)."""
-    from softarm_fmu.evaluation.environments import (SPECS, _build, _crowded, _draw_goal, _fits,
+@pytest.mark.parametrize("dist", ["paper", "body", "mixed"])
+def test_a_crowded_draw_is_one_fits_rejects(dist: str) -> None:
+    """The samplers skip building a draw the placed obstacles' centres reject: each such draw,
+    built, is rejected by _fits (so skipping it changes no scene), and a good share of the draws
+    is skipped (the check is not vacuous)."""
+    from softarm_fmu.evaluation.environments import (SPECS, _body_draw, _build, _crowded, _draw_goal, _fits,
                                                      _paper_draw, _start_body)
     from softarm_fmu.variables import Q_START_DEFAULT, TABLE1
 
-    spec = SPECS["paper"]
+    spec = SPECS[dist]
     r = TABLE1["r"]
     body0 = _start_body(np.array(Q_START_DEFAULT, dtype=float), r, TABLE1["l0"], TABLE1["E"], TABLE1["p0"])
     tip0 = body0[-1]
     crowded = fitting = 0
+    kinds = set()
     for seed in range(40):
-        placed = list(environments.generate(seed, "paper").scenario.obstacles)
+        placed = list(environments.generate(seed, dist).scenario.obstacles)
         rng = np.random.default_rng(1000 + seed)
         psi, goal, keep_out = _draw_goal(rng, spec, tip0, body0)
         for _ in range(40):
-            draw = _paper_draw(rng, spec, tip0, goal, psi)
+            draw = (_paper_draw(rng, spec, tip0, goal, psi) if dist == "paper"
+                    else _body_draw(rng, spec, tip0, goal, psi, r))
+            if draw is None:
+                continue
             ob, kind = _build(draw)
+            kinds.add(kind)
             assert kind == draw[0] and ob.bounding_radius == draw[3]
             fits = _fits(ob, placed, keep_out, tip0, r, spec.min_gap)
             if _crowded(draw, placed, spec.min_gap):
@@ -222,6 +228,7 @@ def test_a_crowded_draw_is_one_fits_rejects() -> None:
                 assert not fits, (seed, draw)
             fitting += fits
     assert crowded > 50 and fitting > 0, (crowded, fitting)
+    assert kinds == set(spec.kinds), kinds  # every kind drawn
 
 
 def test_obstacle_gap_of_crossing_plates_is_zero() -> None:

@@ -410,8 +410,21 @@ def _lateral(psi: float) -> np.ndarray:
 
 
 #: One drawn obstacle before it is built: ``(kind, class, constructor arguments, bounding
-#: radius, sphere radius or 0)`` (:func:`_paper_draw`, :func:`_build`).
+#: radius, sphere radius or 0)`` (:func:`_paper_draw`, :func:`_body_draw`, :func:`_build`).
 Draw = tuple[str, type, tuple, float, float]
+
+
+def _path_point(rng: np.random.Generator, spec: Any, tip0: np.ndarray, goal: np.ndarray,
+                psi: float) -> tuple[float, float, float]:
+    """An obstacle's point on the way: ``tip0 + s (goal - tip0) + N(0, sigma) lat`` with ``s``
+    uniform in ``spec.along`` (drawn first), coordinate by coordinate (numpy's operations on
+    each number, so its values)."""
+    s = _uniform(rng, *spec.along)
+    t0x, t0y, t0z = tip0.tolist()
+    gx, gy, gz = goal.tolist()
+    off = rng.normal(0.0, spec.lateral_sigma)
+    lx, ly, lz = _lateral(psi).tolist()
+    return t0x + s * (gx - t0x) + off * lx, t0y + s * (gy - t0y) + off * ly, t0z + s * (gz - t0z) + off * lz
 
 
 def _paper_draw(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, goal: np.ndarray,
@@ -422,16 +435,9 @@ def _paper_draw(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, goa
 
     ``kind`` given: that kind (the ``mixed`` distribution has drawn it already).
     """
-    lat = _lateral(psi)
     if kind is None:
         kind = spec.kinds[int(rng.integers(len(spec.kinds)))]
-    s = _uniform(rng, *spec.along)
-    # tip0 + s * (goal - tip0) + N(0, sigma) * lat, coordinate by coordinate (the same operations)
-    t0x, t0y, t0z = tip0.tolist()
-    gx, gy, gz = goal.tolist()
-    off = rng.normal(0.0, spec.lateral_sigma)
-    lx, ly, lz = lat.tolist()
-    px, py, pz = t0x + s * (gx - t0x) + off * lx, t0y + s * (gy - t0y) + off * ly, t0z + s * (gz - t0z) + off * lz
+    px, py, pz = _path_point(rng, spec, tip0, goal, psi)
     if kind == "wall":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
         w = _uniform(rng, *spec.wall_width)
@@ -467,34 +473,23 @@ def _crowded(draw: Draw, placed: list[Any], min_gap: float) -> bool:
     return any(_gap_by_centres(c, draw[3], draw[4], p, min_gap) is False for p in placed)
 
 
-def _paper_obstacle(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, goal: np.ndarray,
-                    psi: float, kind: str | None = None) -> tuple[Any, str]:
-    """One obstacle of the ``paper`` distribution on the way from ``tip0`` to ``goal``
-    (:func:`_paper_draw`, built).
-
-    ``kind`` given: that kind (the ``mixed`` distribution has drawn it already).
-    """
-    return _build(_paper_draw(rng, spec, tip0, goal, psi, kind))
-
-
-def _body_obstacle(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, goal: np.ndarray,
-                   psi: float, r: float) -> tuple[Any, str] | None:
-    """One obstacle of the ``body``/``mixed`` distributions; ``None`` if its kind does not fit here."""
+def _body_draw(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, goal: np.ndarray,
+               psi: float, r: float) -> Draw | None:
+    """The numbers of one obstacle of the ``body``/``mixed`` distributions, not yet built
+    (:func:`_paper_draw`); ``None`` if its kind does not fit here."""
     kind = spec.kinds[int(rng.integers(len(spec.kinds)))]
     if kind in ("wall", "plate", "sphere"):
-        return _paper_obstacle(rng, spec, tip0, goal, psi, kind=kind)  # type: ignore[arg-type]
-    lat = _lateral(psi)
-    s = _uniform(rng, *spec.along)
-    on_path = tip0 + s * (goal - tip0) + rng.normal(0.0, spec.lateral_sigma) * lat
-    zp = float(on_path[2])
+        return _paper_draw(rng, spec, tip0, goal, psi, kind=kind)  # type: ignore[arg-type]
+    px, py, zp = _path_point(rng, spec, tip0, goal, psi)
     if kind == "float_sphere":
-        c = on_path + np.array([0.0, 0.0, _uniform(rng, *spec.float_vertical)])
-        return Sphere(c, float(_uniform(rng, *spec.float_radius))), kind
+        c = np.array([px + 0.0, py + 0.0, zp + _uniform(rng, *spec.float_vertical)])
+        rad = float(_uniform(rng, *spec.float_radius))
+        return kind, Sphere, (c, rad), rad, rad
     if kind == "float_plate":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
-        c = on_path + np.array([0.0, 0.0, _uniform(rng, *spec.float_vertical)])
-        return Rectangle(c, u, v, np.array([_uniform(rng, *spec.float_plate[0]),
-                                            _uniform(rng, *spec.float_plate[1])])), kind
+        c = np.array([px + 0.0, py + 0.0, zp + _uniform(rng, *spec.float_vertical)])
+        w, h = _uniform(rng, *spec.float_plate[0]), _uniform(rng, *spec.float_plate[1])
+        return kind, Rectangle, (c, u, v, np.array([w, h])), Rectangle.bounding_radius_of(w, h), 0.0
     if kind == "low_sphere":
         rad = float(_uniform(rng, *spec.low_radius))
         # top between 5 mm + r below the path and half the path height below it
@@ -502,24 +497,26 @@ def _body_obstacle(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, g
         cz = zp - depth - rad
         if cz < rad:
             return None
-        return Sphere(np.array([on_path[0], on_path[1], cz]), rad), kind
+        return kind, Sphere, (np.array([px, py, cz]), rad), rad, rad
     if kind == "floor_box":
         h = min(_uniform(rng, *spec.box_height), zp - r - GOAL_MARGIN)
         if h <= 0.005:
             return None
-        sx, sy = _uniform(rng, *spec.box_side), _uniform(rng, *spec.box_side)
-        return Box(np.array([on_path[0], on_path[1], 0.5 * h]), np.array([sx, sy, h])), kind
+        size = np.array([_uniform(rng, *spec.box_side), _uniform(rng, *spec.box_side), h])
+        return kind, Box, (np.array([px, py, 0.5 * h]), size), Box.bounding_radius_of(size), 0.0
     if kind == "curtain":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
         w = _uniform(rng, *spec.curtain_width)
         lower = zp - _uniform(rng, *spec.curtain_dip)
-        c = np.array([on_path[0], on_path[1], 0.5 * (lower + spec.wall_top)])
-        return Rectangle(c, u, v, np.array([w, spec.wall_top - lower])), kind
+        size = (w, spec.wall_top - lower)
+        return (kind, Rectangle, (np.array([px, py, 0.5 * (lower + spec.wall_top)]), u, v, np.array(size)),
+                Rectangle.bounding_radius_of(*size), 0.0)
     if kind == "fence":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
         w = _uniform(rng, *spec.fence_width)
         h = _uniform(rng, *spec.fence_height) * zp
-        return Rectangle(np.array([on_path[0], on_path[1], 0.5 * h]), u, v, np.array([w, h])), kind
+        return (kind, Rectangle, (np.array([px, py, 0.5 * h]), u, v, np.array([w, h])),
+                Rectangle.bounding_radius_of(w, h), 0.0)
     raise ParameterError(f"obstacle kind {kind!r}: expected one of {list(ALL_KINDS)}")
 
 
@@ -545,14 +542,17 @@ def _draw_body(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, body0
     kinds: list[str] = []
     for _k in range(int(rng.integers(spec.n_obstacles[0], spec.n_obstacles[1] + 1))):
         for _t in range(OBSTACLE_TRIES):
-            drawn = _body_obstacle(rng, spec, tip0, goal, psi, r)
-            if drawn is None:
+            draw = _body_draw(rng, spec, tip0, goal, psi, r)
+            if draw is None:
                 continue
-            ob, kind = drawn
+            kind = draw[0]
             if kind in ("wall", "curtain") and (kinds.count("wall") + kinds.count("curtain")) >= spec.max_walls:
                 continue
             if kind == "fence" and kinds.count("fence") >= spec.max_fences:
                 continue
+            if _crowded(draw, obstacles, spec.min_gap):  # what _fits would say, without building it
+                continue
+            ob, _ = _build(draw)
             if not _fits(ob, obstacles, keep_out, tip0, r, spec.min_gap):
                 continue
             obstacles.append(ob)

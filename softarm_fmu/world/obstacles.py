@@ -427,7 +427,12 @@ class Box(Obstacle):
         self.size = s
         self._half = 0.5 * s
         self._ch = (*self.center.tolist(), *self._half.tolist())
-        self._rb = float(np.linalg.norm(self._half))
+        self._rb = Box.bounding_radius_of(s)
+
+    @staticmethod
+    def bounding_radius_of(size: NDArray[np.float64]) -> float:
+        """The bounding radius of a box of that size (3,), half its diagonal (before it is built)."""
+        return float(np.linalg.norm(0.5 * np.asarray(size, dtype=float)))
 
     @property
     def bounding_radius(self) -> float:
