@@ -2,9 +2,11 @@
 
 Client side: :func:`run_dask` connects (a LocalCluster on the loopback interface, an
 existing scheduler, or a given client), registers an :class:`FMUPlugin` that carries
-the bytes of the ``.fmu`` files (the plant's, and the controller's of ``--engine c``), submits the runs in chunks (:func:`chunk_size`: a few dozen
-runs per Dask task, ``retries``), and collects the rows with ``as_completed``.  Worker side: the plugin writes the bytes to a temporary file of
-the worker process once (also on a worker started later, e.g. after one died); each
+the bytes of the ``.fmu`` files (the plant's, and the controller's of ``--engine c``),
+submits the runs in chunks (:func:`chunk_size`: a few dozen runs per Dask task,
+``retries``), and collects the rows with ``as_completed``.  Worker side: the plugin writes
+each file's bytes to a temporary file of the worker process once (also on a worker started
+later, e.g. after one died); each
 task then runs :func:`softarm_fmu.studies.executors.call_task`, the code every executor
 runs, on that file, for each run of its chunk.  A run that raises is its error row; a chunk
 whose worker died is retried elsewhere, and one that still fails gives each of its runs an

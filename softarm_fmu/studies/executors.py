@@ -185,7 +185,8 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
 
             ctx = mp.get_context("spawn")
             items = [(fn, error_row, i, t) for i, t in enumerate(tasks)]
-            with ctx.Pool(workers, initializer=_pool_init, initargs=(init, str(fmu), list(params), [str(f) for f in files])) as pool:
+            initargs = (init, str(fmu), list(params), [str(f) for f in files])
+            with ctx.Pool(workers, initializer=_pool_init, initargs=initargs) as pool:
                 for i, row in pool.imap_unordered(_pool_call, items, chunksize=1):
                     rows[i] = row
                     if on_row is not None:
