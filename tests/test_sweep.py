@@ -282,7 +282,8 @@ def test_engine_c_gives_the_python_rows(fmu_paths) -> None:
     kw = dict(env="mixed", seeds=2, duration=6.0, progress=False)
     py = sweep.run_sweep(axes, fmu_paths[2], **kw)
     c = sweep.run_sweep(axes, fmu_paths[2], engine="c", nav_fmu=nav, **kw)
-    pool = sweep.run_sweep(axes, fmu_paths[2], engine="c", nav_fmu=nav, workers=2, **kw)  # the controller FMU reaches the pool
+    # the controller FMU reaches the pool's initialiser too
+    pool = sweep.run_sweep(axes, fmu_paths[2], engine="c", nav_fmu=nav, workers=2, **kw)
     strip = [[{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows] for rows in (py, c, pool)]
     assert len(py) == 4 and strip[0] == strip[1] == strip[2]
     assert py[0]["final_error_m"] != py[2]["final_error_m"]  # the cells differ
