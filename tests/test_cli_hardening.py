@@ -110,6 +110,9 @@ def _wait_for_stepping(proc: subprocess.Popen, settle: float = 2.0, timeout: flo
     memory map), then ``settle`` seconds: the run is stepping then, however fast the machine
     (the long scenario takes about 10 s here), and not still importing."""
     maps = Path(f"/proc/{proc.pid}/maps")
+    if not maps.exists():  # no procfs (not Linux): a fixed wait, enough on this project's machine
+        _wait_for_steps(proc, 8.0)
+        return
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         assert proc.poll() is None, "the run ended before it could be interrupted"
