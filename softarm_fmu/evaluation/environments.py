@@ -90,6 +90,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Union
 
@@ -113,6 +114,8 @@ __all__ = [
     "obstacle_gap",
     "generate",
     "make_environment",
+    "scene_name",
+    "scene_by_name",
     "environment_dict",
 ]
 
@@ -671,7 +674,7 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
         if float(min_signed_distance(obstacles, tip0[None, :])[0]) < SENSOR_RANGE + GOAL_MARGIN:
             continue
         T = duration if duration is not None else float(math.ceil(2.5 * np.linalg.norm(goal - tip0) / V_D + 10.0))
-        sc = Scenario(name=f"bench-{sp.name}-{seed}", duration=T, q_start=q0, goals=[Goal(goal)],
+        sc = Scenario(name=scene_name(sp.name, seed), duration=T, q_start=q0, goals=[Goal(goal)],
                       obstacles=obstacles, source=None,
                       description=f"random environment of seed {seed} ({sp.name} distribution: "
                                   f"{', '.join(kinds)})")
@@ -682,6 +685,28 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
 def make_environment(seed: int, spec: SpecLike = "paper", duration: float | None = None) -> Any:
     """The scenario (:class:`softarm_fmu.world.scenario.Scenario`) of :func:`generate`."""
     return generate(seed, spec, duration).scenario
+
+
+def scene_name(distribution: str, seed: int) -> str:
+    """The name of the scene of ``seed`` of a distribution: ``bench-DIST-SEED`` (``bench-paper-7``),
+    as ``softarm bench`` and ``softarm sweep`` report it and ``softarm run`` takes it."""
+    return f"bench-{distribution}-{int(seed)}"
+
+
+_SCENE_NAME = re.compile(r"bench-([a-z_]+)-([0-9]+)")
+
+
+def scene_by_name(name: str) -> Any:
+    """The scenario a :func:`scene_name` names (with its own duration), or ``None`` for a name of
+    another form.
+
+    Raises
+    ------
+    ParameterError
+        For the name of a distribution that does not exist (:func:`resolve_spec`).
+    """
+    m = _SCENE_NAME.fullmatch(name)
+    return make_environment(int(m.group(2)), m.group(1)) if m else None
 
 
 def environment_dict(sc: Any) -> dict[str, Any]:

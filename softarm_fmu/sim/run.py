@@ -27,7 +27,6 @@ Parameters are parsed by :mod:`softarm_fmu.sim.params`, files written by
 """
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -64,20 +63,16 @@ class RunOutcome:
     obstacle_distances: tuple[np.ndarray, np.ndarray] | None = None
 
 
-#: The name ``softarm bench`` and ``softarm sweep`` give the random scene of a seed: ``bench-DIST-SEED``.
-_BENCH_SCENE = re.compile(r"bench-([a-z_]+)-([0-9]+)")
-
-
 def _load_scenario(scenario: Any) -> Any:
     """A scenario object from a built-in name, a TOML path, or a bench scene's name
-    (``bench-paper-7``: :func:`~softarm_fmu.evaluation.environments.make_environment` of seed 7 of
-    the ``paper`` distribution, with its own duration, the scene the bench and the sweep ran)."""
+    (``bench-paper-7``: :func:`~softarm_fmu.evaluation.environments.scene_by_name`, the scene the
+    bench and the sweep ran)."""
     if isinstance(scenario, str):
-        m = _BENCH_SCENE.fullmatch(scenario)
-        if m:
-            from ..evaluation.environments import make_environment
+        from ..evaluation.environments import scene_by_name
 
-            return make_environment(int(m.group(2)), m.group(1))
+        sc = scene_by_name(scenario)
+        if sc is not None:
+            return sc
     if isinstance(scenario, (str, Path)):
         from ..world.scenario import load_scenario
 

@@ -282,7 +282,9 @@ def run_sweep_one(task: SweepTask) -> dict[str, Any]:
 
 def sweep_error_row(task: SweepTask, exc: BaseException) -> dict[str, Any]:
     """The row of a run that raised (or that the cluster gave up on)."""
-    name = task.scenario.name if task.scenario is not None else f"bench-{task.env}-{task.seed}"
+    from ..evaluation.environments import scene_name
+
+    name = task.scenario.name if task.scenario is not None else scene_name(str(task.env), int(task.seed or 0))
     return {**_head(task, name), "success": False, "failure": "error", "time_to_goal_s": None,
             "error": error_message(exc)}
 
