@@ -217,18 +217,6 @@ class SweepTask:
     avoidance: str = "tip"
 
 
-_STATE: dict[str, Any] = {}
-
-
-def _init(fmu_path: str, params: list, nav_path: str | None = None) -> None:
-    """Load the plant FMU, and the SoftArmNav FMU ``nav_path`` of ``--engine c``."""
-    from ..fmi import load_fmu
-
-    _STATE["fmu"] = load_fmu(fmu_path)
-    if nav_path is not None:
-        _STATE["nav"] = load_fmu(nav_path)
-
-
 def _scene(task: SweepTask) -> tuple[Any, tuple[str, ...]]:
     if task.env is not None:
         from .bench import _environment  # once per (seed, distribution, duration) per process, not per cell
@@ -250,14 +238,14 @@ def _head(task: SweepTask, scene: str) -> dict[str, Any]:
 
 def run_sweep_one(task: SweepTask) -> dict[str, Any]:
     """Run one cell on one scene in this (worker) process; one row of ``runs.csv``."""
-    from .bench import collision_details, failure_cause, final_speed, run_engine
+    from .bench import _WORKER, collision_details, failure_cause, final_speed, run_engine
 
     sc, kinds = _scene(task)
     row = _head(task, sc.name)
     outcome = None
-    try:
-        outcome = run_engine(task.engine, sc, task.controller, _STATE["fmu"], task.params, task.avoidance,
-                             _STATE.get("nav"))
+    try:  # the FMUs the bench's initialiser loaded into this process (the cell's parameters are the task's)
+        outcome = run_engine(task.engine, sc, task.controller, _WORKER["fmu"], task.params, task.avoidance,
+                             _WORKER.get("nav"))
         m = dict(outcome.metrics)
     except SoftArmError as exc:
         outcome = getattr(exc, "partial", None)
@@ -323,7 +311,7 @@ def run_sweep(axes: Sequence[Axis], fmu: str | Path, *, controller: str = "mfi",
     recomputed by ``softarm run SCENE --param ... --avoidance`` of the same mode.
     """
     from ..controller.core import AVOIDANCE_MODES
-    from .bench import check_engine, default_nav_fmu
+    from .bench import _init_worker, check_engine, default_nav_fmu
 
     if avoidance not in AVOIDANCE_MODES:
         raise ParameterError(f"--avoidance {avoidance!r}: expected one of {list(AVOIDANCE_MODES)}")
@@ -346,7 +334,7 @@ def run_sweep(axes: Sequence[Axis], fmu: str | Path, *, controller: str = "mfi",
     if engine == "c":  # the controller FMU too (shipped to Dask workers with the plant's)
         files = (str(nav_fmu) if nav_fmu is not None else str(default_nav_fmu(fmu)),)
     tasks = make_tasks(axes, controller, scenario, env, seeds, duration, engine, avoidance)
-    return run_tasks(run_sweep_one, tasks, fmu, (), init=_init, error_row=sweep_error_row,
+    return run_tasks(run_sweep_one, tasks, fmu, (), init=_init_worker, error_row=sweep_error_row,
                      workers=workers, dask=dask, progress=progress, desc="sweep", files=files)
 
 
