@@ -92,7 +92,7 @@ import functools
 import math
 import re
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any, NamedTuple, Union
 
 import numpy as np
 
@@ -412,9 +412,15 @@ def _lateral(psi: float) -> np.ndarray:
     return lat
 
 
-#: One drawn obstacle before it is built: ``(kind, class, constructor arguments, bounding
-#: radius, sphere radius or 0)`` (:func:`_paper_draw`, :func:`_body_draw`, :func:`_build`).
-Draw = tuple[str, type, tuple, float, float]
+class Draw(NamedTuple):
+    """One drawn obstacle before it is built (:func:`_paper_draw`, :func:`_body_draw`,
+    :func:`_build`): what the placed obstacles' centres are tested against first."""
+
+    kind: str
+    cls: type
+    args: tuple  # the constructor's arguments, the centre first
+    bound: float  # bounding radius
+    core: float  # sphere radius, 0 for a polytope
 
 
 def _path_point(rng: np.random.Generator, spec: Any, tip0: np.ndarray, goal: np.ndarray,
@@ -444,27 +450,26 @@ def _paper_draw(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, goa
     if kind == "wall":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
         w = _uniform(rng, *spec.wall_width)
-        return (kind, Rectangle, (np.array([px, py, 0.5 * spec.wall_top]), u, v, np.array([w, spec.wall_top])),
-                Rectangle.bounding_radius_of(w, spec.wall_top), 0.0)
+        return Draw(kind, Rectangle, (np.array([px, py, 0.5 * spec.wall_top]), u, v, np.array([w, spec.wall_top])),
+                    Rectangle.bounding_radius_of(w, spec.wall_top), 0.0)
     if kind == "plate":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
         w = _uniform(rng, *spec.plate_width)
         h = _uniform(rng, *spec.plate_height)
         lower = pz - _uniform(rng, *spec.plate_dip)
-        return (kind, Rectangle, (np.array([px, py, lower + 0.5 * h]), u, v, np.array([w, h])),
-                Rectangle.bounding_radius_of(w, h), 0.0)
+        return Draw(kind, Rectangle, (np.array([px, py, lower + 0.5 * h]), u, v, np.array([w, h])),
+                    Rectangle.bounding_radius_of(w, h), 0.0)
     if kind == "sphere":
         rad = float(_uniform(rng, *spec.sphere_radius))
         # on_path + (0, 0, lift * rad): + 0.0 in x and y as numpy adds it
-        return (kind, Sphere, (np.array([px + 0.0, py + 0.0, pz + _uniform(rng, *spec.sphere_lift) * rad]), rad),
-                rad, rad)
+        return Draw(kind, Sphere, (np.array([px + 0.0, py + 0.0, pz + _uniform(rng, *spec.sphere_lift) * rad]), rad),
+                    rad, rad)
     raise ParameterError(f"obstacle kind {kind!r}: expected 'wall', 'plate' or 'sphere'")
 
 
 def _build(draw: Draw) -> tuple[Any, str]:
-    """The obstacle of a :data:`Draw`, and its kind."""
-    kind, cls, args = draw[0], draw[1], draw[2]
-    return cls(*args), kind
+    """The obstacle of a :class:`Draw`, and its kind."""
+    return draw.cls(*draw.args), draw.kind
 
 
 def _crowded(draw: Draw, placed: list[Any], min_gap: float) -> bool:
@@ -472,8 +477,18 @@ def _crowded(draw: Draw, placed: list[Any], min_gap: float) -> bool:
     ``placed`` (:func:`_gap_by_centres`): then :func:`_fits` rejects it, whatever else holds."""
     if not placed:
         return False
-    c = draw[2][0].tolist()
-    return any(_gap_by_centres(c, draw[3], draw[4], p, min_gap) is False for p in placed)
+    c = draw.args[0].tolist()
+    return any(_gap_by_centres(c, draw.bound, draw.core, p, min_gap) is False for p in placed)
+
+
+def _placed(draw: Draw, placed: list[Any], keep_out: np.ndarray, tip0: np.ndarray, r: float,
+            min_gap: float) -> Any:
+    """The drawn obstacle, built, if it fits among those ``placed`` (:func:`_fits`), else ``None``;
+    one the centres reject (:func:`_crowded`) is not built."""
+    if _crowded(draw, placed, min_gap):
+        return None
+    ob = draw.cls(*draw.args)
+    return ob if _fits(ob, placed, keep_out, tip0, r, min_gap) else None
 
 
 def _body_draw(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, goal: np.ndarray,
@@ -487,12 +502,12 @@ def _body_draw(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, goal:
     if kind == "float_sphere":
         c = np.array([px + 0.0, py + 0.0, zp + _uniform(rng, *spec.float_vertical)])
         rad = float(_uniform(rng, *spec.float_radius))
-        return kind, Sphere, (c, rad), rad, rad
+        return Draw(kind, Sphere, (c, rad), rad, rad)
     if kind == "float_plate":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
         c = np.array([px + 0.0, py + 0.0, zp + _uniform(rng, *spec.float_vertical)])
         w, h = _uniform(rng, *spec.float_plate[0]), _uniform(rng, *spec.float_plate[1])
-        return kind, Rectangle, (c, u, v, np.array([w, h])), Rectangle.bounding_radius_of(w, h), 0.0
+        return Draw(kind, Rectangle, (c, u, v, np.array([w, h])), Rectangle.bounding_radius_of(w, h), 0.0)
     if kind == "low_sphere":
         rad = float(_uniform(rng, *spec.low_radius))
         # top between 5 mm + r below the path and half the path height below it
@@ -500,26 +515,26 @@ def _body_draw(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, goal:
         cz = zp - depth - rad
         if cz < rad:
             return None
-        return kind, Sphere, (np.array([px, py, cz]), rad), rad, rad
+        return Draw(kind, Sphere, (np.array([px, py, cz]), rad), rad, rad)
     if kind == "floor_box":
         h = min(_uniform(rng, *spec.box_height), zp - r - GOAL_MARGIN)
         if h <= 0.005:
             return None
         size = np.array([_uniform(rng, *spec.box_side), _uniform(rng, *spec.box_side), h])
-        return kind, Box, (np.array([px, py, 0.5 * h]), size), Box.bounding_radius_of(size), 0.0
+        return Draw(kind, Box, (np.array([px, py, 0.5 * h]), size), Box.bounding_radius_of(size), 0.0)
     if kind == "curtain":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
         w = _uniform(rng, *spec.curtain_width)
         lower = zp - _uniform(rng, *spec.curtain_dip)
         size = (w, spec.wall_top - lower)
-        return (kind, Rectangle, (np.array([px, py, 0.5 * (lower + spec.wall_top)]), u, v, np.array(size)),
-                Rectangle.bounding_radius_of(*size), 0.0)
+        return Draw(kind, Rectangle, (np.array([px, py, 0.5 * (lower + spec.wall_top)]), u, v, np.array(size)),
+                    Rectangle.bounding_radius_of(*size), 0.0)
     if kind == "fence":
         u, v = _facing(psi, _uniform(rng, -spec.yaw, spec.yaw))
         w = _uniform(rng, *spec.fence_width)
         h = _uniform(rng, *spec.fence_height) * zp
-        return (kind, Rectangle, (np.array([px, py, 0.5 * h]), u, v, np.array([w, h])),
-                Rectangle.bounding_radius_of(w, h), 0.0)
+        return Draw(kind, Rectangle, (np.array([px, py, 0.5 * h]), u, v, np.array([w, h])),
+                    Rectangle.bounding_radius_of(w, h), 0.0)
     raise ParameterError(f"obstacle kind {kind!r}: expected one of {list(ALL_KINDS)}")
 
 
@@ -548,15 +563,13 @@ def _draw_body(rng: np.random.Generator, spec: BodySpec, tip0: np.ndarray, body0
             draw = _body_draw(rng, spec, tip0, goal, psi, r)
             if draw is None:
                 continue
-            kind = draw[0]
+            kind = draw.kind
             if kind in ("wall", "curtain") and (kinds.count("wall") + kinds.count("curtain")) >= spec.max_walls:
                 continue
             if kind == "fence" and kinds.count("fence") >= spec.max_fences:
                 continue
-            if _crowded(draw, obstacles, spec.min_gap):  # what _fits would say, without building it
-                continue
-            ob, _ = _build(draw)
-            if not _fits(ob, obstacles, keep_out, tip0, r, spec.min_gap):
+            ob = _placed(draw, obstacles, keep_out, tip0, r, spec.min_gap)
+            if ob is None:
                 continue
             obstacles.append(ob)
             kinds.append(kind)
@@ -586,13 +599,11 @@ def _draw_paper(rng: np.random.Generator, spec: PaperSpec, tip0: np.ndarray, bod
     for _k in range(int(rng.integers(spec.n_obstacles[0], spec.n_obstacles[1] + 1))):
         for _t in range(OBSTACLE_TRIES):
             draw = _paper_draw(rng, spec, tip0, goal, psi)
-            kind = draw[0]
+            kind = draw.kind
             if kind == "wall" and kinds.count("wall") >= spec.max_walls:
                 continue
-            if _crowded(draw, obstacles, spec.min_gap):  # what _fits would say, without building it
-                continue
-            ob, _ = _build(draw)
-            if not _fits(ob, obstacles, keep_out, tip0, r, spec.min_gap):
+            ob = _placed(draw, obstacles, keep_out, tip0, r, spec.min_gap)
+            if ob is None:
                 continue
             obstacles.append(ob)
             kinds.append(kind)
