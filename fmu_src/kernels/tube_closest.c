@@ -35,6 +35,13 @@ typedef struct {
     double bx, by, kappa, cphi, sphi, l;
 } config;
 
+/* Configuration k of the caller's arrays (the bending plane's cosine and sine once). */
+static config config_at(long k, const double *bx, const double *by, const double *kappa, const double *phi,
+                        const double *l) {
+    config c = {bx[k], by[k], kappa[k], cos(phi[k]), sin(phi[k]), l[k]};
+    return c;
+}
+
 static double dmax(double a, double b) { return a > b ? a : (b > a ? b : a); }
 static double dmin(double a, double b) { return a < b ? a : (b < a ? b : a); }
 
@@ -356,10 +363,7 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
         free(fpts);
         return -1;
     }
-    for (long k = 0; k < P; k++) {
-        config c = {bx[k], by[k], kappa[k], cos(phi[k]), sin(phi[k]), l[k]};
-        cfg[k] = c;
-    }
+    for (long k = 0; k < P; k++) cfg[k] = config_at(k, bx, by, kappa, phi, l);
     double h;
     for (long m = 0; m < M; m++) {
         best_v[m] = INFINITY;
@@ -427,7 +431,7 @@ int softarm_tube_bounds(long P, const double *bx, const double *by, const double
     }
     obstacle o = {kind, par};
     for (long k = 0; k < P; k++) {
-        config c = {bx[k], by[k], kappa[k], cos(phi[k]), sin(phi[k]), l[k]};
+        config c = config_at(k, bx, by, kappa, phi, l);
         double upper = INFINITY;
         rotated_points(&c, n, pts);
         lb[k] = rotated_bound(&o, &c, n, pts, f, &upper);
