@@ -393,6 +393,38 @@ def test_cli_bench_writes_csv_and_summary(tmp_path: Path, fmu_paths, capsys, mon
     assert [e["kinds"] for e in envs] == [list(bench.generate(s).kinds) for s in (0, 1)]
 
 
+def test_a_run_that_raises_is_its_error_row_and_ctrl_c_stops_the_bench(fmu_paths, monkeypatch) -> None:
+    """The serial bench runs its tasks as the pool and Dask do (executors.run_tasks): a run that
+    raises is a row with its error, the other seeds' rows are whole; Ctrl-C is not a failed run."""
+    from softarm_fmu.errors import RunInterrupted
+
+    orig = bench.generate
+
+    def cursed(seed, spec="paper", duration=None):
+        if seed == 1:
+            raise ZeroDivisionError("seed 1 is cursed")
+        return orig(seed, spec, duration=1.0)
+
+    monkeypatch.setattr(bench, "generate", cursed)
+    rows = bench.run_bench(range(3), fmu_paths[2], workers=1, progress=False)
+    assert [(r["seed"], r["controller"]) for r in rows] == [(s, c) for s in range(3) for c in bench.CONTROLLERS]
+    for r in rows:
+        if r["seed"] == 1:
+            assert r["error"] == "ZeroDivisionError: seed 1 is cursed", r
+            assert r["failure"] == "error" and r["success"] is False and r["avoidance"] == "tip"
+        else:
+            assert r.get("error") is None and r["steps"] > 0 and r["failure"] != "error"
+
+    def interrupted(seed, spec="paper", duration=None):
+        if seed == 1:
+            raise RunInterrupted("interrupted after 3 steps", None)
+        return orig(seed, spec, duration=1.0)
+
+    monkeypatch.setattr(bench, "generate", interrupted)
+    with pytest.raises(RunInterrupted, match="after 3 steps"):
+        bench.run_bench(range(3), fmu_paths[2], workers=1, progress=False)
+
+
 def test_cli_bench_defaults_to_the_mixed_scenes_in_body_mode(tmp_path: Path, fmu_paths, capsys, monkeypatch) -> None:
     from softarm_fmu.cli import main
 

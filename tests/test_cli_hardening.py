@@ -224,6 +224,44 @@ def test_sigint_in_bench_stops_the_workers_and_leaves_the_old_result(fmu_paths, 
     assert _extracted(private) == []
 
 
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_sigint_in_sweep_stops_it_and_leaves_the_old_result(fmu_paths, tmp_path: Path, workers: str) -> None:
+    """Ctrl-C in ``softarm sweep``, serial (the interrupted run must not become an error row of a
+    sweep that goes on) or in a pool (its processes stopped, their extracted FMUs removed)."""
+    out = tmp_path / "sweep"
+    private = tmp_path / "tmp"
+    private.mkdir()
+    first = softarm(fmu_paths, "sweep", "--env", "paper", "--seeds", "1", "--param", "K_P=4", "--no-plots",
+                    "--out", str(out))
+    assert first.returncode == 0, first.stderr
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    # 2 x 1000 runs take a minute or more here: the interrupt lands while they run
+    proc = start(fmu_paths, "sweep", "--env", "paper", "--seeds", "1000", "--param", "K_P=4,7", "--no-plots",
+                 "--workers", workers, "--out", str(out), tmp=private)
+    if workers == "1":
+        _wait_for_stepping(proc)
+    else:  # the FMU binaries are loaded in the pool's processes, not in this one
+        _wait_for_steps(proc, 8.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    line = one_line(err)
+    assert line.startswith("softarm sweep: interrupted") and "as it was" in line, line
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    time.sleep(1.0)
+    assert _extracted(private) == []
+
+
+def test_a_sweep_in_a_pool_leaves_no_extracted_fmu(fmu_paths, tmp_path: Path) -> None:
+    private = tmp_path / "tmp"
+    private.mkdir()
+    p = softarm(fmu_paths, "sweep", "--env", "paper", "--seeds", "3", "--param", "K_P=4,7", "--duration", "2",
+                "--no-plots", "--workers", "2", "--out", str(tmp_path / "sweep"), tmp=private)
+    assert p.returncode == 0, p.stderr
+    assert "6 runs" in p.stdout and "2 processes" in p.stdout, p.stdout
+    assert sorted(private.iterdir()) == [], sorted(private.iterdir())
+
+
 # ----------------------------------------------------------------------------- 5: --out checked first
 
 

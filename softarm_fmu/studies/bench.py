@@ -53,6 +53,7 @@ from ..evaluation.metrics import STALL_SPEED_M_S, STALL_TIME_S, obstacle_clearan
 __all__ = [
     "run_one",
     "run_bench",
+    "run_guarded",
     "summarise",
     "format_summary",
     "write_csv",
@@ -98,24 +99,6 @@ def _init_worker(fmu_path: str, params: list[str], nav_path: str | None = None) 
     _WORKER["params"] = params
     if nav_path is not None:
         _WORKER["nav"] = load_fmu(nav_path)
-
-
-def _init_pool_worker(fmu_path: str, params: list[str], nav_path: str | None = None) -> None:
-    """Initializer of a pool process: Ctrl-C is the parent's to handle (it stops the pool),
-    and the extracted FMU is removed when the process ends, whichever way."""
-    import atexit
-    import signal
-
-    from ..fmi.extract import remove_extracted
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # a pool process ends by os._exit() (no atexit) or by SIGTERM from terminate();
-    # multiprocessing's finalizers run on the first way, the extract module's handler on the second
-    from multiprocessing import util
-
-    util.Finalize(None, remove_extracted, exitpriority=100)
-    atexit.register(remove_extracted)
-    _init_worker(fmu_path, params, nav_path)
 
 
 def nav_supports(avoidance: str) -> bool:
@@ -192,6 +175,29 @@ def run_engine(engine: str, sc: Any, kind: str, fmu: Any, params: Sequence[str],
     finally:
         for c in made:
             c.close()
+
+
+def run_guarded(engine: str, sc: Any, kind: str, params: Sequence[str], avoidance: str) -> tuple[Any, dict[str, Any]]:
+    """:func:`run_engine` with this worker's FMUs: ``(outcome, metrics)``, where a run that fails
+    (a :class:`~softarm_fmu.errors.SoftArmError`) is ``(its partial outcome or None, its metrics
+    so far with "error" and success False)``.  A run interrupted by Ctrl-C
+    (:class:`~softarm_fmu.errors.RunInterrupted`) propagates: it stops the study, it is no failed run.
+    """
+    try:
+        if engine == "c":
+            check_engine(engine, (avoidance,))
+        outcome = run_engine(engine, sc, kind, _WORKER["fmu"], params, avoidance, _WORKER.get("nav"))
+        return outcome, dict(outcome.metrics)
+    except RunInterrupted:
+        raise
+    except SoftArmError as exc:
+        outcome = getattr(exc, "partial", None)
+        if outcome is not None and not hasattr(outcome, "metrics"):
+            outcome = None
+        m = dict(outcome.metrics) if outcome is not None else {}
+        m["error"] = f"{type(exc).__name__}: {exc}"
+        m["success"] = False
+        return outcome, m
 
 
 def final_speed(result: Any) -> float | None:
@@ -399,21 +405,7 @@ def run_one(task: Sequence[Any]) -> dict[str, Any]:
         "goal_distance_m": float(np.linalg.norm(sc.goals[0].position[:2] - sc.q_start[:2])),
         "goal_height_m": float(sc.goals[0].position[2]),
     }
-    outcome = None
-    try:
-        if engine == "c":
-            check_engine(engine, (avoidance,))
-        outcome = run_engine(engine, sc, kind, _WORKER["fmu"], _WORKER["params"], avoidance, _WORKER.get("nav"))
-        m = dict(outcome.metrics)
-    except RunInterrupted:
-        raise  # Ctrl-C stops the bench, it is not a failed run
-    except SoftArmError as exc:
-        outcome = getattr(exc, "partial", None)
-        if outcome is not None and not hasattr(outcome, "metrics"):
-            outcome = None
-        m = dict(outcome.metrics) if outcome is not None else {}
-        m["error"] = f"{type(exc).__name__}: {exc}"
-        m["success"] = False
+    outcome, m = run_guarded(engine, sc, kind, _WORKER["params"], avoidance)
     m["controller"] = controller
     m["avoidance"] = avoidance
     row.update(m)
@@ -660,7 +652,9 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     pool of spawned processes (:func:`effective_workers`: no more than runs or
     CPUs), each loading the FMU once; the rows do not depend on the number of
     workers.  Ctrl-C in the parent stops the pool (the workers ignore SIGINT and
-    are terminated) and propagates as ``KeyboardInterrupt``.
+    are terminated) and propagates as ``KeyboardInterrupt``.  Every executor runs the tasks
+    through :func:`softarm_fmu.studies.executors.run_tasks`: a run that raises (anything but
+    Ctrl-C) is a row with its error (:func:`~softarm_fmu.studies.executors.bench_error_row`).
 
     Raises
     ------
@@ -702,47 +696,18 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
 
         return sorted(run_bench_tasks(tasks, ctrls, fmu, params, dask, progress, f"bench ({distribution})",
                                       nav_fmu=nav_path), key=key)
-    rows: list[dict[str, Any]] = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    from ..world import tube_kernel
+    from .executors import bench_error_row, run_tasks
 
-        bar = tqdm(total=len(tasks), unit="run", desc=f"bench ({distribution})")
-    try:
-        if workers <= 1:
-            _init_worker(str(fmu), list(params), nav_path)
-            for t in tasks:
-                rows.append(run_one(t))
-                if bar is not None:
-                    bar.update(1)
-        else:
-            import multiprocessing as mp
-
-            from ..world import tube_kernel
-
-            tube_kernel.library()  # compiled here once, not by every worker at the same time
-            ctx = mp.get_context("spawn")
-            pool = ctx.Pool(effective_workers(workers, len(tasks)), initializer=_init_pool_worker,
-                            initargs=(str(fmu), list(params), nav_path))
-            try:
-                # a seed's runs to one worker (one environment generation per seed) when there
-                # are enough seeds to keep the workers busy; else one run at a time
-                n_w = effective_workers(workers, len(tasks))
-                per_seed = len(modes) * len(main) + (1 if with_ref else 0)
-                chunk = per_seed if len(tasks) >= 4 * n_w * per_seed else 1
-                for row in pool.imap_unordered(run_one, tasks, chunksize=chunk):
-                    rows.append(row)
-                    if bar is not None:
-                        bar.update(1)
-                pool.close()  # the workers end normally and remove their extracted FMU
-            except BaseException:
-                pool.terminate()  # Ctrl-C or an error: stop the workers now (SIGTERM cleans up)
-                raise
-            finally:
-                pool.join()
-    finally:
-        if bar is not None:
-            bar.close()
+    tube_kernel.library()  # compiled here once, not by every worker at the same time
+    n_w = 1 if workers <= 1 else effective_workers(workers, len(tasks))
+    # a seed's runs to one worker (one environment generation per seed) when there are
+    # enough seeds to keep the workers busy; else one run at a time
+    per_seed = len(modes) * len(main) + (1 if with_ref else 0)
+    chunk = per_seed if len(tasks) >= 4 * n_w * per_seed else 1
+    rows = run_tasks(run_one, tasks, fmu, params, init=_init_worker, error_row=bench_error_row, workers=n_w,
+                     progress=progress, desc=f"bench ({distribution})", chunksize=chunk,
+                     files=() if nav_path is None else (nav_path,))
     rows.sort(key=key)
     return rows
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
-from ..errors import ParameterError
+from ..errors import ParameterError, RunInterrupted
 
 __all__ = [
     "DaskOptions",
@@ -107,14 +107,33 @@ def _ensure_init(init: InitFn | None, path: str, params: Sequence[str], files: S
 
 
 def call_task(fn: TaskFn, task: Any, error_row: ErrorRowFn) -> dict:
-    """Run one task in this (worker) process; a run that raises is its error row."""
+    """Run one task in this (worker) process; a run that raises is its error row.
+
+    Except a run interrupted by Ctrl-C (:class:`~softarm_fmu.errors.RunInterrupted`, and
+    ``KeyboardInterrupt``): that stops the study, it is not a failed run.
+    """
     try:
         return fn(task)
+    except RunInterrupted:
+        raise
     except Exception as exc:  # noqa: BLE001 - a run that raises is a row with its error
         return error_row(task, exc)
 
 
 def _pool_init(init: InitFn | None, path: str, params: list, files: list) -> None:
+    """Initializer of a pool process: Ctrl-C is the parent's to handle (it stops the pool),
+    and the FMUs this process extracts are removed when it ends, whichever way."""
+    import atexit
+    import signal
+    from multiprocessing import util
+
+    from ..fmi.extract import remove_extracted
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # a pool process ends by os._exit() (no atexit) or by SIGTERM from terminate();
+    # multiprocessing's finalizers run on the first way, the extract module's handler on the second
+    util.Finalize(None, remove_extracted, exitpriority=100)
+    atexit.register(remove_extracted)
     _ensure_init(init, path, params, files)
 
 
@@ -138,7 +157,7 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
               init: InitFn | None, error_row: ErrorRowFn, workers: int = 1,
               dask: DaskOptions | None = None, progress: bool = True, desc: str = "runs",
               on_row: Callable[[int, dict], None] | None = None,
-              files: Sequence[str | Path] = ()) -> list[dict]:
+              files: Sequence[str | Path] = (), chunksize: int = 1) -> list[dict]:
     """Run ``fn`` on every task and return the rows in task order.
 
     Parameters
@@ -155,7 +174,13 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
         workers as ``fmu`` is; ``init`` receives their paths in this process (serial, pool)
         or on the worker (Dask) after ``params``.
     workers : int
-        Without ``dask``: 1 serial, K > 1 a spawned pool of K processes.
+        Without ``dask``: 1 serial, K > 1 a spawned pool of K processes.  The pool's processes
+        ignore SIGINT: Ctrl-C in this process terminates them and propagates (as
+        ``KeyboardInterrupt``, or :class:`~softarm_fmu.errors.RunInterrupted` from a serial
+        run); each removes the FMUs it extracted when it ends.
+    chunksize : int
+        Tasks handed to a pool process at a time (e.g. a seed's runs, which share one
+        generated environment there).
     dask : DaskOptions, optional
         Run through ``dask.distributed`` instead.
     on_row : callable, optional
@@ -186,13 +211,20 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
             ctx = mp.get_context("spawn")
             items = [(fn, error_row, i, t) for i, t in enumerate(tasks)]
             initargs = (init, str(fmu), list(params), [str(f) for f in files])
-            with ctx.Pool(workers, initializer=_pool_init, initargs=initargs) as pool:
-                for i, row in pool.imap_unordered(_pool_call, items, chunksize=1):
+            pool = ctx.Pool(workers, initializer=_pool_init, initargs=initargs)
+            try:
+                for i, row in pool.imap_unordered(_pool_call, items, chunksize=max(1, int(chunksize))):
                     rows[i] = row
                     if on_row is not None:
                         on_row(i, row)
                     if bar is not None:
                         bar.update(1)
+                pool.close()  # the processes end normally and remove their extracted FMUs
+            except BaseException:
+                pool.terminate()  # Ctrl-C or an error: stop the processes now (SIGTERM cleans up)
+                raise
+            finally:
+                pool.join()
     finally:
         if bar is not None:
             bar.close()

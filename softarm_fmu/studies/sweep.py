@@ -49,12 +49,13 @@ import itertools
 import json
 import math
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..errors import ParameterError, SoftArmError
+from ..errors import ParameterError, RunInterrupted, SoftArmError
 from ..evaluation.metrics import wilson_interval
 from .executors import DaskOptions, describe_executor, error_message, run_tasks
 
@@ -238,22 +239,12 @@ def _head(task: SweepTask, scene: str) -> dict[str, Any]:
 
 def run_sweep_one(task: SweepTask) -> dict[str, Any]:
     """Run one cell on one scene in this (worker) process; one row of ``runs.csv``."""
-    from .bench import _WORKER, collision_details, failure_cause, final_speed, run_engine
+    from .bench import collision_details, failure_cause, final_speed, run_guarded
 
     sc, kinds = _scene(task)
     row = _head(task, sc.name)
-    outcome = None
-    try:  # the FMUs the bench's initialiser loaded into this process (the cell's parameters are the task's)
-        outcome = run_engine(task.engine, sc, task.controller, _WORKER["fmu"], task.params, task.avoidance,
-                             _WORKER.get("nav"))
-        m = dict(outcome.metrics)
-    except SoftArmError as exc:
-        outcome = getattr(exc, "partial", None)
-        m = dict(outcome.metrics) if outcome is not None and hasattr(outcome, "metrics") else {}
-        if not hasattr(outcome, "metrics"):
-            outcome = None
-        m["error"] = error_message(exc)
-        m["success"] = False
+    # the FMUs the bench's initialiser loaded into this process (the cell's parameters are the task's)
+    outcome, m = run_guarded(task.engine, sc, task.controller, task.params, task.avoidance)
     row.update({k: m.get(k) for k in RUN_COLUMNS if k in m and k not in row})
     row["error"] = m.get("error")
     row["collision"] = m.get("collision")
@@ -334,6 +325,9 @@ def run_sweep(axes: Sequence[Axis], fmu: str | Path, *, controller: str = "mfi",
     if engine == "c":  # the controller FMU too (shipped to Dask workers with the plant's)
         files = (str(nav_fmu) if nav_fmu is not None else str(default_nav_fmu(fmu)),)
     tasks = make_tasks(axes, controller, scenario, env, seeds, duration, engine, avoidance)
+    from ..world import tube_kernel
+
+    tube_kernel.library()  # compiled here once, not by every pool process at the same time
     return run_tasks(run_sweep_one, tasks, fmu, (), init=_init_worker, error_row=sweep_error_row,
                      workers=workers, dask=dask, progress=progress, desc="sweep", files=files)
 
@@ -584,9 +578,13 @@ def cli_sweep(args: argparse.Namespace) -> int:
 
         check_engine(engine, (avoidance,))
         nav = build_nav_fmu(fmi)
-    rows = run_sweep(axes, fmu, controller=str(args.controller), scenario=scenario, env=env, seeds=seeds,
-                     duration=duration, workers=workers, dask=dask, progress=True, engine=engine, nav_fmu=nav,
-                     avoidance=avoidance)
+    try:
+        rows = run_sweep(axes, fmu, controller=str(args.controller), scenario=scenario, env=env, seeds=seeds,
+                         duration=duration, workers=workers, dask=dask, engine=engine,
+                         progress=sys.stderr.isatty(),  # a bar only for a person watching
+                         nav_fmu=nav, avoidance=avoidance)
+    except (KeyboardInterrupt, RunInterrupted):  # Ctrl-C stops the sweep; nothing is written
+        raise RunInterrupted(f"the runs were stopped; {out} is as it was", None) from None
     wall = time.perf_counter() - t0
     executor = describe_executor(dask, workers)
     meta = {"scene": scenario, "env": env, "seeds": seeds if env else None, "controller": str(args.controller),
