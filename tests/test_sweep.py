@@ -64,6 +64,11 @@ def test_a_name_given_twice_is_refused() -> None:
     (["sweep", "fig5", "--param", "K_nope=1,2"], "'K_nope=1,2'.*unknown controller gain"),
     (["sweep", "fig5", "--param", "plant.tau[9]=0.1,0.2"], r"'plant.tau\[9\]=0.1,0.2'"),
     (["sweep", "fig5", "--param", "c=1,x"], "'c=1,x'.*must be a number"),
+    (["sweep", "fig5", "--param", "plant.tau[6]=0.05,-1"],
+     r"'plant.tau\[6\]=0.05,-1'.*plant.tau\[6\] = -1 is outside its allowed range \[0, 1000\]"),
+    (["sweep", "fig5", "--param", "plant.q_min[6]=0,2e5", "--param", "plant.q_max[6]=1.5e5,3e5"],
+     r"the cell plant.q_min\[6\]=2e5 plant.q_max\[6\]=1.5e5: plant.q_min\[6\] = 200000 exceeds "
+     r"plant.q_max\[6\] = 150000"),
     (["sweep", "--param", "c=1,2"], "a scenario .* or --env"),
     (["sweep", "fig5", "--env", "paper", "--param", "c=1,2"], "not both"),
     (["sweep", "fig5", "--seeds", "3", "--param", "c=1,2"], "--seeds applies to --env only"),

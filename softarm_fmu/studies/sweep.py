@@ -183,19 +183,32 @@ def grid(axes: Sequence[Axis]) -> list[dict[str, str]]:
 
 
 def check_axes(axes: Sequence[Axis], fmu: Any) -> None:
-    """Every value of every parameter is a valid gain or plant parameter (:class:`ParameterError` naming the item)."""
+    """Every value of every parameter is a valid gain or plant parameter, in range
+    (:func:`~softarm_fmu.sim.params.check_plant_parameters`, as ``softarm run`` and ``softarm
+    bench`` check them), and so is every cell's combination (``q_min <= q_max``): a
+    :class:`ParameterError` naming the item or the cell, before any run.
+    """
     from ..controller.gains import gains_from_overrides
-    from ..sim.params import parse_params
+    from ..sim.params import check_plant_parameters, parse_params
+
+    def check(items: list[str]) -> None:
+        g, plant = parse_params(items)
+        gains_from_overrides(g)
+        if plant:
+            check_plant_parameters(fmu, plant)
 
     for ax in axes:
         for v in ax.values:
             try:
-                g, plant = parse_params([f"{ax.name}={v}"])
-                gains_from_overrides(g)
-                if plant:
-                    fmu.resolve_parameters(plant)
+                check([f"{ax.name}={v}"])
             except SoftArmError as exc:
                 raise ParameterError(f"--param {ax.item!r}: {exc}") from None
+    for cell in grid(axes):
+        items = [f"{k}={v}" for k, v in cell.items()]
+        try:
+            check(items)
+        except SoftArmError as exc:
+            raise ParameterError(f"the cell {' '.join(items)}: {exc}") from None
 
 
 # --------------------------------------------------------------------------- one run (worker side)
