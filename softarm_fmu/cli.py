@@ -1,4 +1,4 @@
-"""The ``softarm`` command line: ``softarm VERB ...``, one verb per task (``softarm --help`` lists them).
+"""The ``softarm`` command line: ``softarm VERB ...``, one verb per task.
 
 Each verb's work lives in its own module; this file only parses arguments and
 turns :class:`~softarm_fmu.errors.SoftArmError` (and an OS error about a path the
