@@ -518,3 +518,27 @@ def test_cli_bench_engine_c(tmp_path: Path, fmu_paths, capsys, monkeypatch) -> N
     err = capsys.readouterr().err
     assert "--engine c with --avoidance body" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(seeds=[-1]), r"seed -1: expected an integer >= 0"),
+    (dict(seeds=["3"]), r"seed '3': expected an integer >= 0"),
+    (dict(seeds=[1.5]), r"seed 1.5: expected an integer >= 0"),
+    (dict(seeds=[0], duration=-1.0), r"duration -1.0: expected a positive number of seconds"),
+    (dict(seeds=[0], duration=float("nan")), r"duration nan: expected a positive number"),
+    (dict(seeds=[0], duration=0), r"duration 0: expected a positive number"),
+])
+def test_a_bad_seed_or_duration_is_refused_before_any_run(fmu_paths, kw, match) -> None:
+    """Not one error row per run: the bench (and the generator itself) names the value."""
+    with pytest.raises(ParameterError, match=match):
+        bench.run_bench(kw.pop("seeds"), fmu_paths[2], progress=False, **kw)
+    with pytest.raises(ParameterError, match=r"seed|duration"):
+        environments.generate(-1 if "duration" not in match else 0, "paper",
+                              duration=kw.get("duration"))
+
+
+def test_generate_takes_numpy_integer_seeds_as_ints() -> None:
+    a = environments.generate(np.int64(7), "paper")
+    b = environments.generate(7, "paper")
+    assert a.scenario.name == b.scenario.name == "bench-paper-7"
+    assert environments.environment_dict(a.scenario) == environments.environment_dict(b.scenario)

@@ -292,3 +292,10 @@ def test_engine_c_gives_the_python_rows(fmu_paths) -> None:
     strip = [[{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows] for rows in (py, c, pool)]
     assert len(py) == 4 and strip[0] == strip[1] == strip[2]
     assert py[0]["final_error_m"] != py[2]["final_error_m"]  # the cells differ
+
+
+@pytest.mark.parametrize("duration", [-1.0, 0.0, float("nan"), float("inf")])
+def test_run_sweep_refuses_a_bad_duration_before_any_run(fmu_paths, duration) -> None:
+    with pytest.raises(ParameterError, match=r"duration .*: expected a positive number of seconds"):
+        sweep.run_sweep(sweep.parse_axes(["K_P=4"]), fmu_paths[2], env="paper", seeds=1, duration=duration,
+                        progress=False)

@@ -90,6 +90,7 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 import re
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Union
@@ -639,6 +640,36 @@ def _draw_clutter(rng: np.random.Generator, spec: ClutterSpec, tip0: np.ndarray)
     return goal, obstacles, kinds
 
 
+def check_seed(seed: Any) -> int:
+    """``seed`` as an ``int``: a scene's seed is an integer >= 0.
+
+    Raises
+    ------
+    ParameterError
+        Naming the value, for anything else (a float, a string, a negative number, a bool).
+    """
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ParameterError(f"seed {seed!r}: expected an integer >= 0")
+    return int(seed)
+
+
+def check_duration(duration: Any) -> float | None:
+    """``duration`` as a ``float`` (``None``, the scene's own, stays ``None``): positive and finite [s].
+
+    Raises
+    ------
+    ParameterError
+        Naming the value, for anything else.
+    """
+    if duration is None:
+        return None
+    if isinstance(duration, bool) or not isinstance(duration, numbers.Real) or not (
+            math.isfinite(duration) and duration > 0):
+        raise ParameterError(f"duration {duration!r}: expected a positive number of seconds, or None "
+                             "(the scene's own)")
+    return float(duration)
+
+
 def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None) -> Environment:
     """The random environment of ``seed`` drawn from ``spec`` (a name in :data:`SPECS` or a spec).
 
@@ -652,7 +683,8 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
     Raises
     ------
     ParameterError
-        For an unknown distribution.
+        For an unknown distribution, a seed that is not an integer >= 0 (:func:`check_seed`) or a
+        duration that is not positive (:func:`check_duration`).
     SoftArmError
         If no valid environment is found in :data:`MAX_TRIES` attempts.
     """
@@ -660,7 +692,8 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
     from ..variables import Q_START_DEFAULT, TABLE1
 
     sp = resolve_spec(spec)
-    rng = np.random.default_rng(int(seed))
+    duration = check_duration(duration)
+    rng = np.random.default_rng(check_seed(seed))
     q0 = np.array(Q_START_DEFAULT, dtype=float)
     r = TABLE1["r"]
     body0 = _start_body(q0, r, TABLE1["l0"], TABLE1["E"], TABLE1["p0"])

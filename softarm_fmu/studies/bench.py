@@ -45,7 +45,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from ..evaluation.environments import environment_dict, generate, resolve_spec
+from ..evaluation.environments import check_duration, check_seed, environment_dict, generate, resolve_spec
 from ..errors import ParameterError, RunInterrupted, SoftArmError
 from ..controller.gains import Gains
 from ..evaluation.metrics import STALL_SPEED_M_S, STALL_TIME_S, obstacle_clearances, wilson_interval
@@ -659,10 +659,13 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     Raises
     ------
     ParameterError
-        For an unknown distribution, controller, mode or engine, ``workers < 1`` or the ``c``
-        engine in a mode SoftArmNav lacks.
+        For an unknown distribution, controller, mode or engine, ``workers < 1``, the ``c``
+        engine in a mode SoftArmNav lacks, a seed that is not an integer >= 0 or a duration
+        that is not positive.
     """
     resolve_spec(distribution)
+    seeds = [check_seed(s) for s in seeds]  # before any run: not one error row per run
+    duration = check_duration(duration)
     check_engine(engine, modes)
     nav_path = None
     if engine == "c":
@@ -682,9 +685,9 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     tasks = []
     eng: tuple[str, ...] = () if engine == "python" else (engine,)  # the python engine's tasks as before
     for s in seeds:
-        tasks += [(int(s), c, duration, distribution, m, *eng) for m in modes for c in main]
+        tasks += [(s, c, duration, distribution, m, *eng) for m in modes for c in main]
         if with_ref:
-            tasks.append((int(s), REFERENCE, duration, distribution, "tip", *eng))
+            tasks.append((s, REFERENCE, duration, distribution, "tip", *eng))
     order = {(m, c): i for i, (m, c) in enumerate([(m, c) for m in modes for c in main] + [("tip", REFERENCE)])}
 
     def key(r: dict[str, Any]) -> tuple[Any, ...]:

@@ -322,6 +322,9 @@ def run_sweep(axes: Sequence[Axis], fmu: str | Path, *, controller: str = "mfi",
     check_engine(engine, (avoidance,))
     if (scenario is None) == (env is None):
         raise ParameterError("a sweep needs a scenario or --env NAME, not both")
+    from ..evaluation.environments import check_duration
+
+    duration = check_duration(duration)  # before any run: not one error row per run
     if env is not None:
         from ..evaluation.environments import resolve_spec
 
