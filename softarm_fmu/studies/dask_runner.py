@@ -95,15 +95,18 @@ def _dask_call(fn: TaskFn, init: InitFn | None, error_row: ErrorRowFn, digests: 
 MAX_CHUNK = 25
 
 
-def chunk_size(n_runs: int, n_threads: int) -> int:
-    """Runs per Dask task: at least 8 tasks per worker thread, at most :data:`MAX_CHUNK` runs.
+def chunk_size(n_runs: int, n_threads: int, granule: int = 1) -> int:
+    """Runs per Dask task: at least 8 tasks per worker thread, at most :data:`MAX_CHUNK` runs,
+    and a multiple of ``granule`` (at least one granule: e.g. a seed's runs, which share one
+    generated environment in the process that runs them, as the pool hands them out).
 
     One task per run leaves the scheduler (in the client's process on a LocalCluster) and
     each worker's communication thread, which shares the worker's GIL with the runs, a
     per-run cost that is not small next to a 40 ms run; measured on 2 CPUs, 1000 paper
     seeds: 44 % of the serial steps/s per worker with one run per task.
     """
-    return max(1, min(MAX_CHUNK, n_runs // (8 * max(1, n_threads))))
+    g = max(1, int(granule))
+    return max(g, min(MAX_CHUNK, n_runs // (8 * max(1, n_threads))) // g * g)
 
 
 #: Settings of the LocalCluster ``--dask`` starts (an existing cluster keeps its own): no
@@ -156,9 +159,11 @@ def _local_cluster(opts: DaskOptions) -> Any:
 
 def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], init: InitFn | None,
              error_row: ErrorRowFn, opts: DaskOptions, progress: bool = True, desc: str = "runs",
-             on_row: Callable[[int, dict], None] | None = None, files: Sequence[str | Path] = ()) -> list[dict]:
+             on_row: Callable[[int, dict], None] | None = None, files: Sequence[str | Path] = (),
+             granule: int = 1) -> list[dict]:
     """Run every task on the cluster of ``opts``; the rows in task order (see the module docstring).
-    ``files``: further FMUs shipped with ``fmu`` (see :func:`~softarm_fmu.studies.executors.run_tasks`)."""
+    ``files``: further FMUs shipped with ``fmu`` (see :func:`~softarm_fmu.studies.executors.run_tasks`);
+    ``granule``: a Dask task's runs are a multiple of it (:func:`chunk_size`)."""
     plugin = FMUPlugin([(Path(f).read_bytes(), Path(f).name) for f in (fmu, *files)])
     label = str(Path(fmu).resolve())
     cluster = client = None
@@ -178,7 +183,7 @@ def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], in
         client.register_plugin(plugin, name=plugin.name)
         registered = True
         run_id = uuid.uuid4().hex[:10]
-        size = chunk_size(len(tasks), sum(client.nthreads().values()))
+        size = chunk_size(len(tasks), sum(client.nthreads().values()), granule)
         chunks = [list(enumerate(tasks))[a:a + size] for a in range(0, len(tasks), size)]
         futures = [client.submit(_dask_call, fn, init, error_row, plugin.digests, tuple(params), label, items,
                                  key=f"softarm-runs-{run_id}-{c}", retries=int(opts.retries), pure=False)

@@ -180,7 +180,7 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
         run); each removes the FMUs it extracted when it ends.
     chunksize : int
         Tasks handed to a pool process at a time (e.g. a seed's runs, which share one
-        generated environment there).
+        generated environment there); on Dask a task's runs are a multiple of it.
     dask : DaskOptions, optional
         Run through ``dask.distributed`` instead.
     on_row : callable, optional
@@ -193,7 +193,8 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
         require_dask()
         from .dask_runner import run_dask
 
-        return run_dask(fn, tasks, fmu, params, init, error_row, dask, progress, desc, on_row, files=files)
+        return run_dask(fn, tasks, fmu, params, init, error_row, dask, progress, desc, on_row, files=files,
+                        granule=chunksize)
     rows: list[dict | None] = [None] * len(tasks)
     bar = _bar(progress, len(tasks), desc)
     try:
@@ -250,16 +251,18 @@ def bench_error_row(task: Sequence[Any], exc: BaseException) -> dict:
 
 def run_bench_tasks(tasks: Sequence[Any], ctrls: Sequence[str], fmu: str | Path, params: Sequence[str],
                     dask: DaskOptions, progress: bool = True, desc: str = "bench",
-                    nav_fmu: str | Path | None = None) -> list[dict]:
+                    nav_fmu: str | Path | None = None, per_seed: int = 1) -> list[dict]:
     """``run_bench(..., dask=...)``: :func:`softarm_fmu.studies.bench.run_one` on every task through Dask
-    (``nav_fmu``: the controller FMU of ``--engine c``, shipped with the plant's).
+    (``nav_fmu``: the controller FMU of ``--engine c``, shipped with the plant's; ``per_seed``:
+    the runs of a seed, consecutive in ``tasks``, which a Dask task keeps together).
 
     Rows sorted as the serial bench sorts them (seed, then the controllers' order).
     """
     from . import bench
 
     rows = run_tasks(bench.run_one, tasks, fmu, params, init=bench._init_worker, error_row=bench_error_row,
-                     dask=dask, progress=progress, desc=desc, files=() if nav_fmu is None else (nav_fmu,))
+                     dask=dask, progress=progress, desc=desc, files=() if nav_fmu is None else (nav_fmu,),
+                     chunksize=per_seed)
     order = {c: i for i, c in enumerate(ctrls)}
     rows.sort(key=lambda r: (r["seed"] if isinstance(r["seed"], int) else -1, order.get(r["controller"], 99)))
     return rows
