@@ -101,6 +101,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=["python", "c"], default="python",
                    help="closed loop: the Python controller (default) or the controller FMU SoftArmNav (c) "
                         "in its place, same rows")
+    p.add_argument("--no-plots", action="store_true",
+                   help="skip the pictures (outcomes.png, failures.png and failures.json)")
     _add_dask(p)
     p.set_defaults(func=_lazy("softarm_fmu.studies.bench:cli_bench"))
 

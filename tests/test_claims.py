@@ -331,6 +331,25 @@ def test_docs_claims_md_holds_what_its_command_gives_now(regenerated: str) -> No
                          f"regenerate it with `{COMMAND} --workers 2`; first: {missing[0]}")
 
 
+@pytest.mark.slow
+def test_docs_claims_md_holds_the_mixed_bench_results_its_command_gives_now(fmu_paths) -> None:
+    """Section 7's results go stale too (a change in how a run's failure is classified moves
+    runs between causes): the mixed distribution's rows (both modes, both controllers, the
+    reference), rerun here with the report's code, are in docs/claims.md verbatim."""
+    from softarm_fmu.studies.claims_report import COMMAND
+    from softarm_fmu.studies.claims_report import markdown as md
+    from softarm_fmu.studies.claims_report.runs import run_benches
+
+    text = DOC.read_text()
+    n = int(re.search(r"## 7\. Randomised environments \((\d+) seeds per distribution\)", text).group(1))
+    table = md.bench_results_table(run_benches(n, fmu_paths[2], workers=2, distributions=["mixed"],
+                                               progress=False))
+    assert len([ln for ln in table.splitlines() if ln.startswith("| mixed |")]) == 5
+    missing = md.missing_lines(text, table)
+    assert not missing, (f"docs/claims.md is stale (its mixed bench results differ from the code's), "
+                         f"regenerate it with `{COMMAND} --workers 2`; first: {missing[0]}")
+
+
 def test_the_staleness_check_fails_on_a_changed_table(runs, regenerated: str) -> None:
     from softarm_fmu.studies.claims_report import markdown as md
 

@@ -723,18 +723,20 @@ def default_nav_fmu(fmu: str | Path) -> Path:
     return build_nav_fmu(int(load_fmu(fmu).fmi_version))
 
 
-#: The files a bench writes into its folder.
-BENCH_FILES = frozenset({"environments.json", "runs.csv", "summary.json"})
+#: The files a bench writes into its folder (the last three unless ``plots=False``: bench_figures.py).
+BENCH_FILES = frozenset({"environments.json", "runs.csv", "summary.json", "outcomes.png", "failures.png",
+                         "failures.json"})
 
 
 def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (), workers: int = 1,
                  fmi: int = 2, distribution: str = "paper", progress: bool = True, dask: Any = None,
                  modes: Sequence[str] = ("tip",), controllers: Sequence[str] = CONTROLLERS,
-                 engine: str = "python", nav_fmu: str | Path | None = None) -> dict[str, Any]:
+                 engine: str = "python", nav_fmu: str | Path | None = None, plots: bool = True) -> dict[str, Any]:
     """Run seeds ``0..n-1`` (the controllers in each avoidance mode, and the reference) and write
-    the three files into ``out``.
+    the three tables into ``out``, and with ``plots`` the pictures of
+    :mod:`softarm_fmu.studies.bench_figures` (every run's outcome; a gallery of MFI's failures).
 
-    ``out`` is checked first and replaced as a whole once all three files are written
+    ``out`` is checked first and replaced as a whole once all files are written
     (:func:`softarm_fmu.outdir.staged_dir`): an interrupted or failed bench leaves it as it was.
     ``engine``, ``nav_fmu``: see :func:`run_bench`.  Returns the summary (also written as
     ``summary.json``).
@@ -765,6 +767,11 @@ def bench_to_dir(n: int, out: Path, fmu: str | Path, params: Sequence[str] = (),
                        fmi=int(fmi), params=list(params), wall_time_s=wall,
                        steps_total=int(sum(int(r.get("steps") or 0) for r in rows)))
         (stage / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
+        if plots:
+            from .bench_figures import write_bench_figures
+
+            write_bench_figures(rows, summary, stage, distribution=distribution, fmu=fmu, params=params,
+                                engine=engine, nav_fmu=nav_fmu)
     return summary
 
 
@@ -821,7 +828,8 @@ def cli_bench(args: argparse.Namespace) -> int:
     try:
         summary = bench_to_dir(n, out, fmu, params, workers, int(args.fmi), distribution,
                                progress=sys.stderr.isatty(),  # a bar only for a person watching
-                               dask=dask, modes=modes, controllers=controllers, engine=engine, nav_fmu=nav)
+                               dask=dask, modes=modes, controllers=controllers, engine=engine, nav_fmu=nav,
+                               plots=not getattr(args, "no_plots", False))
     except (KeyboardInterrupt, RunInterrupted):
         raise RunInterrupted(f"the workers were stopped; {out} is as it was", None) from None
     try:
@@ -832,6 +840,9 @@ def cli_bench(args: argparse.Namespace) -> int:
               f"({summary['executor']})")
         print(f"per-run metrics: {out / 'runs.csv'}; summary: {out / 'summary.json'}; "
               f"environments: {out / 'environments.json'}")
+        if not getattr(args, "no_plots", False):
+            print(f"pictures: {out / 'outcomes.png'} (every run's outcome), {out / 'failures.png'} "
+                  f"(MFI's failures, listed in {out / 'failures.json'})")
     except KeyboardInterrupt:
         raise RunInterrupted(f"the bench had finished: its results are in {out}", None) from None
     return 0

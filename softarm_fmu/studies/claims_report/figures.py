@@ -142,31 +142,15 @@ def actuator_figure(cache: Any, path: Path) -> Path:
 
 
 def bench_figure(benches: dict[str, Any], path: Path) -> Path:
-    """Outcomes by cause per distribution, avoidance mode and controller (stacked bars)."""
-    from ..bench import CONTROLLERS, FAILURE_CAUSES
+    """Outcomes by cause per distribution, avoidance mode and controller (stacked bars,
+    :func:`softarm_fmu.evaluation.bench_plots.plot_outcomes`, as ``softarm bench`` draws its own)."""
+    from ...evaluation.bench_plots import plot_outcomes
+    from ..bench import CONTROLLERS
     from .markdown import bench_arms
 
-    plt = _pyplot()
-    cats = ["success", *[c for c in FAILURE_CAUSES if c != "error"], "error"]
-    colors = {"success": "tab:green", "tip_collision": "tab:red", "body_collision": "salmon",
-              "stall": "tab:purple", "stopped_short": "orchid", "timeout": "tab:gray", "error": "k"}
-    labels, data = [], []
-    for dist, b in benches.items():
-        for mode, c, d in bench_arms(b.summary):
-            if c in CONTROLLERS:
-                labels.append(f"{dist}, {mode}: {c.upper()}")
-                data.append([d["successes"], *[d["failures"][k] for k in cats[1:]]])
-    arr = np.array(data, dtype=float).reshape(len(labels), len(cats))
-    fig, ax = plt.subplots(figsize=(8.0, 1.2 + 0.22 * len(labels)))
-    left = np.zeros(len(labels))
-    for i, cat in enumerate(cats):
-        ax.barh(labels, arr[:, i], left=left, color=colors[cat], label=cat.replace("_", " "))
-        left += arr[:, i]
-    ax.invert_yaxis()
-    ax.set_xlabel("environments", fontsize=8)
-    ax.tick_params(labelsize=7)
-    ax.legend(fontsize=7, ncol=7, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
-    return _save(fig, path)
+    bars = [(f"{dist}, {mode}: {c.upper()}", d) for dist, b in benches.items()
+            for mode, c, d in bench_arms(b.summary) if c in CONTROLLERS]
+    return plot_outcomes(bars, path, title="the randomised bench: the outcome of every run")
 
 
 def write_all(data: Any, img: Path) -> list[Path]:

@@ -375,6 +375,24 @@ def _sign_test(a: int, b: int) -> float:
     return float(sign_test(a, b))
 
 
+def bench_results_table(benches: Mapping[str, Any]) -> str:
+    """The results table of section 7: per distribution, mode and controller the success rate
+    and the failure causes."""
+    from .. import bench
+
+    def result(d: str, mode: str, c: str, s: Mapping[str, Any]) -> list[Any]:
+        fl = s["failures"]
+        return [d, mode if c != bench.REFERENCE else "-", _label(c), _pct(s["successes"], s["runs"], s["wilson95"]),
+                fl["tip_collision"],
+                f"{fl['body_collision']} ({s['body_collision_tip_end']} / {s['body_collision_shaft']})",
+                fl["stall"], fl["stopped_short"], fl["timeout"], fl["error"], s["reached_but_collided"],
+                fmt(s["median_time_to_goal_s"])]
+
+    return table(["distribution", "avoidance", "controller", "success (Wilson 95 %)", "tip collision",
+                  "body collision (tip end / shaft)", "stall", "stopped short", "timeout", "error",
+                  "reached the goal but collided", "median time to goal [s]"], _arm_rows(benches, result))
+
+
 def bench_markdown(benches: Mapping[str, Any], traces: Sequence[dict[str, Any]], n: int) -> str:
     """Section 7: the randomised environments."""
     from .. import bench
@@ -407,22 +425,12 @@ def bench_markdown(benches: Mapping[str, Any], traces: Sequence[dict[str, Any]],
 
     L.append("### Results\n")
 
-    def result(d: str, mode: str, c: str, s: Mapping[str, Any]) -> list[Any]:
-        fl = s["failures"]
-        return [d, mode if c != bench.REFERENCE else "-", _label(c), _pct(s["successes"], s["runs"], s["wilson95"]),
-                fl["tip_collision"],
-                f"{fl['body_collision']} ({s['body_collision_tip_end']} / {s['body_collision_shaft']})",
-                fl["stall"], fl["stopped_short"], fl["timeout"], fl["error"], s["reached_but_collided"],
-                fmt(s["median_time_to_goal_s"])]
-
     def by_kind(d: str, mode: str, c: str, s: Mapping[str, Any]) -> list[Any]:
         bk = s["by_kind"]
         return [d, mode, _label(c), *(_pct(bk[k]["successes"], bk[k]["runs"], bk[k]["wilson95"]) if k in bk else "-"
                                       for k in kinds)]
 
-    L.append(table(["distribution", "avoidance", "controller", "success (Wilson 95 %)", "tip collision",
-                    "body collision (tip end / shaft)", "stall", "stopped short", "timeout", "error",
-                    "reached the goal but collided", "median time to goal [s]"], _arm_rows(benches, result)))
+    L.append(bench_results_table(benches))
     L.append("\n![bench outcomes by cause](img/bench.png)\n")
     L.append("Success by obstacle class (environments containing at least one obstacle of the class):\n")
     L.append(table(["distribution", "avoidance", "controller", *(f"with a {k.replace('_', ' ')}" for k in kinds)],
