@@ -129,3 +129,19 @@ def test_a_spread_of_seeds_rerun_now_gives_the_rows_file(rows, fmu_paths) -> Non
 def test_the_csv_header_is_the_fields() -> None:
     with open(RUNS, newline="") as fh:
         assert tuple(next(csv.reader(fh))) == br.FIELDS
+
+
+def test_the_command_refuses_bad_input_in_one_line_and_keeps_the_files(tmp_path: Path, monkeypatch, capsys,
+                                                                        rows) -> None:
+    with pytest.raises(SystemExit) as e:
+        br.main(["--workers", "0"])
+    assert e.value.code == 2 and "--workers 0: expected an integer >= 1" in capsys.readouterr().err
+    doc, runs = tmp_path / "doc.md", tmp_path / "runs.csv"
+    doc.write_text(f"x\n{br.BEGIN}\nold\n{br.END}\n")
+    monkeypatch.setattr(br, "DOC", doc)
+    monkeypatch.setattr(br, "RUNS", runs)
+    assert br.main(["--from-rows"]) == 1  # no rows file
+    assert "runs.csv" in capsys.readouterr().err and doc.read_text() == f"x\n{br.BEGIN}\nold\n{br.END}\n"
+    br.write_rows(rows, runs)
+    assert br.main(["--from-rows"]) == 0
+    assert br.committed_section(doc) == br.section(rows).strip() and "runs.csv`" in br.committed_section(doc)

@@ -17,10 +17,11 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import sys
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from ..errors import ParameterError
+from ..errors import ParameterError, SoftArmError
 from ..evaluation.formatting import fmt
 from . import bench
 
@@ -269,21 +270,31 @@ def same_run(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m softarm_fmu.studies.body_report",
+                                 description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--fmi", type=int, default=2, choices=[2, 3])
     ap.add_argument("--from-rows", action="store_true",
                     help=f"regenerate the section from {RUNS.name} without running anything")
     args = ap.parse_args(argv)
-    if args.from_rows:
-        rows = read_rows()
-    else:
-        from ..fmu.build import build_fmu
+    if args.workers < 1:
+        ap.error(f"--workers {args.workers}: expected an integer >= 1")
+    try:
+        if args.from_rows:
+            rows = read_rows(RUNS)
+        else:
+            from ..fmu.build import build_fmu
 
-        rows = collect(build_fmu(args.fmi), workers=args.workers)
-        write_rows(rows)
-    update(rows)
-    print(f"{DOC.relative_to(ROOT)}: measured section from {len(rows)} runs ({RUNS.relative_to(ROOT)})")
+            rows = collect(build_fmu(args.fmi), workers=args.workers)
+            write_rows(rows, RUNS)  # only once every run is in: an interrupted report leaves the old file
+        update(rows, DOC)
+    except (SoftArmError, OSError) as exc:
+        print(f"{ap.prog}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{ap.prog}: interrupted; {RUNS.name} and {DOC.name} are as they were", file=sys.stderr)
+        return 130
+    print(f"{DOC}: measured section from {len(rows)} runs ({RUNS})")
     return 0
 
 
