@@ -145,3 +145,21 @@ def test_the_command_refuses_bad_input_in_one_line_and_keeps_the_files(tmp_path:
     br.write_rows(rows, runs)
     assert br.main(["--from-rows"]) == 0
     assert br.committed_section(doc) == br.section(rows).strip() and "runs.csv`" in br.committed_section(doc)
+
+
+def test_the_picture_draws_every_arm_from_the_file(tmp_path: Path, rows) -> None:
+    bars = br.outcome_bars(rows)
+    assert [label for label, _ in bars] == [f"{d}: {c.upper()} ({m})" for d, cs in br.BENCHES for c in cs
+                                            for m in br.MODES]
+    for label, stats in bars:
+        dist, rest = label.split(": ")
+        ctrl, mode = rest.rstrip(")").split(" (")
+        k, n = _counted(rows, dist, mode, ctrl.lower())
+        assert (stats["successes"], stats["runs"]) == (k, n)
+        sub = [r for r in rows if (r["distribution"], r["avoidance"], r["controller"]) == (dist, mode, ctrl.lower())]
+        assert stats["failures"]["timeout"] == sum(r["failure"] == "timeout" for r in sub)
+        assert sum(stats["failures"].values()) == n - k
+    out = br.outcome_figure(rows, tmp_path / "img" / "o.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not list(out.parent.glob("*.part*"))
+    assert (DOC.parent / "img" / br.FIGURE.name).is_file()
+    assert f"](img/{br.FIGURE.name})" in br.committed_section(DOC)
