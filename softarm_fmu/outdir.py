@@ -31,9 +31,9 @@ import tempfile
 from pathlib import Path
 from typing import Any, Collection, Iterator
 
-from .errors import OutputError
+from .errors import OutputError, ParameterError
 
-__all__ = ["check_out_dir", "staged_dir", "replace_dir", "json_safe"]
+__all__ = ["check_out_dir", "staged_dir", "replace_dir", "json_safe", "replace_section", "read_section"]
 
 _TMP_TAG = ".tmp-"
 _OLD_TAG = ".old-"
@@ -176,3 +176,29 @@ def json_safe(x: Any) -> Any:
     if tolist is not None and type(x).__module__ == "numpy":
         return json_safe(tolist())
     return x
+
+
+def replace_section(path: str | Path, begin: str, end: str, body: str) -> None:
+    """Put ``body`` between the markers ``begin`` and ``end`` of the document ``path`` (a generated
+    section of a hand-written document), through a temporary file beside it: an interrupted write
+    leaves the old document.  A document that does not exist yet is the section alone.
+
+    Raises
+    ------
+    ParameterError
+        The document exists but lacks the markers (naming it and them); it is left as it was.
+    """
+    path = Path(path)
+    text = path.read_text() if path.is_file() else f"{begin}\n{end}\n"
+    if begin not in text or end not in text:
+        raise ParameterError(f"{path}: no {begin} ... {end} section to replace")
+    a, b = text.index(begin) + len(begin), text.index(end)
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text[:a] + "\n" + body.rstrip("\n") + "\n" + text[b:])
+    tmp.replace(path)
+
+
+def read_section(path: str | Path, begin: str, end: str) -> str:
+    """The text between the markers of :func:`replace_section`, stripped."""
+    text = Path(path).read_text()
+    return text[text.index(begin) + len(begin):text.index(end)].strip()

@@ -163,3 +163,15 @@ def test_the_picture_draws_every_arm_from_the_file(tmp_path: Path, rows) -> None
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not list(out.parent.glob("*.part*"))
     assert (DOC.parent / "img" / br.FIGURE.name).is_file()
     assert f"](img/{br.FIGURE.name})" in br.committed_section(DOC)
+
+
+def test_a_generated_section_of_a_document_that_does_not_exist_yet_is_the_section_alone(tmp_path: Path) -> None:
+    """:func:`softarm_fmu.outdir.replace_section`, which docs/systems.md and docs/supply.md are written by too."""
+    from softarm_fmu.outdir import read_section, replace_section
+
+    doc = tmp_path / "new.md"
+    replace_section(doc, "<!-- a -->", "<!-- b -->", "| x |\n")
+    assert doc.read_text() == "<!-- a -->\n| x |\n<!-- b -->\n"
+    replace_section(doc, "<!-- a -->", "<!-- b -->", "| y |")
+    assert doc.read_text() == "<!-- a -->\n| y |\n<!-- b -->\n" and read_section(doc, "<!-- a -->", "<!-- b -->") == "| y |"
+    assert not list(tmp_path.glob("*.part"))

@@ -488,7 +488,7 @@ def _placed(draw: Draw, placed: list[Any], keep_out: np.ndarray, tip0: np.ndarra
     one the centres reject (:func:`_crowded`) is not built."""
     if _crowded(draw, placed, min_gap):
         return None
-    ob = draw.cls(*draw.args)
+    ob, _ = _build(draw)
     return ob if _fits(ob, placed, keep_out, tip0, r, min_gap) else None
 
 

@@ -681,7 +681,6 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     modes = list(dict.fromkeys(modes))
     main = [c for c in controllers if c != REFERENCE]
     with_ref = reference or REFERENCE in controllers
-    ctrls = main + ([REFERENCE] if with_ref else [])
     tasks = []
     eng: tuple[str, ...] = () if engine == "python" else (engine,)  # the python engine's tasks as before
     for s in seeds:
@@ -694,22 +693,17 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
         return (r["seed"] if isinstance(r["seed"], int) else -1,
                 order.get((str(r.get("avoidance") or "tip"), r["controller"]), 99))
 
-    # a seed's runs to one worker (one environment generation per seed): on Dask always, in a
-    # pool when there are enough seeds to keep the workers busy (else one run at a time)
     per_seed = len(modes) * len(main) + (1 if with_ref else 0)
-    if dask is not None:  # the same run_one through dask.distributed (studies/executors.py)
-        from .executors import run_bench_tasks
-
-        return sorted(run_bench_tasks(tasks, ctrls, fmu, params, dask, progress, f"bench ({distribution})",
-                                      nav_fmu=nav_path, per_seed=per_seed), key=key)
     from ..world import tube_kernel
     from .executors import bench_error_row, run_tasks
 
     tube_kernel.library()  # compiled here once, not by every worker at the same time
     n_w = 1 if workers <= 1 else effective_workers(workers, len(tasks))
-    chunk = per_seed if len(tasks) >= 4 * n_w * per_seed else 1
+    # a seed's runs to one worker (one environment generation per seed): on Dask (the same run_one
+    # through dask.distributed) always, in a pool when there are enough seeds to keep it busy
+    chunk = per_seed if dask is not None or len(tasks) >= 4 * n_w * per_seed else 1
     rows = run_tasks(run_one, tasks, fmu, params, init=_init_worker, error_row=bench_error_row, workers=n_w,
-                     progress=progress, desc=f"bench ({distribution})", chunksize=chunk,
+                     dask=dask, progress=progress, desc=f"bench ({distribution})", chunksize=chunk,
                      files=() if nav_path is None else (nav_path,))
     rows.sort(key=key)
     return rows

@@ -112,14 +112,10 @@ def write_bench_figures(rows: Sequence[dict[str, Any]], summary: dict[str, Any],
         listed.append({"seed": int(row["seed"]), "controller": "mfi", "avoidance": mode, "failure": row["failure"],
                        "kinds": row.get("kinds"), "steps": row.get("steps"), "reproduced": bool(reproduced),
                        "drawn_at_s": float(k * res.dt), "command": cmd})
-    counts: dict[str, dict[str, int]] = {m: {} for m in modes}
-    runs: dict[str, int] = {m: 0 for m in modes}
-    for r in rows:
-        if r.get("controller") == "mfi" and _mode(r) in counts:
-            runs[_mode(r)] += 1
-            if r.get("failure"):
-                per = counts[_mode(r)]
-                per[str(r["failure"])] = per.get(str(r["failure"]), 0) + 1
+    # MFI's runs and failures per cause in each mode: the summary's (bench.summarise)
+    mfi = {m: (by_mode.get(m) or {}).get("mfi") or {"runs": 0, "failures": {}} for m in modes}
+    runs = {m: int(mfi[m]["runs"]) for m in modes}
+    counts = {m: {c: int(n) for c, n in mfi[m]["failures"].items() if n} for m in modes}
     told = "; ".join(f"{m} avoidance {sum(counts[m].values())} of {runs[m]}" for m in modes)
     files.append(plot_failure_gallery(cases, r_arm if r_arm is not None else 0.0, out / "failures.png",
                                       title=f"MFI's failed runs: {told}; {len(cases)} shown, "

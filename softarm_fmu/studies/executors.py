@@ -249,25 +249,6 @@ def bench_error_row(task: Sequence[Any], exc: BaseException) -> dict:
     return row
 
 
-def run_bench_tasks(tasks: Sequence[Any], ctrls: Sequence[str], fmu: str | Path, params: Sequence[str],
-                    dask: DaskOptions, progress: bool = True, desc: str = "bench",
-                    nav_fmu: str | Path | None = None, per_seed: int = 1) -> list[dict]:
-    """``run_bench(..., dask=...)``: :func:`softarm_fmu.studies.bench.run_one` on every task through Dask
-    (``nav_fmu``: the controller FMU of ``--engine c``, shipped with the plant's; ``per_seed``:
-    the runs of a seed, consecutive in ``tasks``, which a Dask task keeps together).
-
-    Rows sorted as the serial bench sorts them (seed, then the controllers' order).
-    """
-    from . import bench
-
-    rows = run_tasks(bench.run_one, tasks, fmu, params, init=bench._init_worker, error_row=bench_error_row,
-                     dask=dask, progress=progress, desc=desc, files=() if nav_fmu is None else (nav_fmu,),
-                     chunksize=per_seed)
-    order = {c: i for i, c in enumerate(ctrls)}
-    rows.sort(key=lambda r: (r["seed"] if isinstance(r["seed"], int) else -1, order.get(r["controller"], 99)))
-    return rows
-
-
 def describe_executor(dask: DaskOptions | None, workers: int) -> str:
     """How a study ran, for its summary and its last line: ``"serial"``, ``"K processes"``,
     ``"dask LocalCluster(K)"`` or ``"dask tcp://HOST:PORT"`` (the cluster's own workers)."""

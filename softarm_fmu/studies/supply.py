@@ -191,9 +191,9 @@ def tables() -> str:
 
 
 def update(path: Path) -> None:
-    text = path.read_text() if path.is_file() else f"{BEGIN}\n{END}\n"
-    a, b = text.index(BEGIN) + len(BEGIN), text.index(END)
-    path.write_text(text[:a] + "\n" + tables() + text[b:])
+    from ..outdir import replace_section
+
+    replace_section(path, BEGIN, END, tables())
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -123,9 +123,9 @@ BEGIN, END = "<!-- engines:begin -->", "<!-- engines:end -->"
 
 
 def update(path: Path) -> None:
-    text = path.read_text() if path.is_file() else f"{BEGIN}\n{END}\n"
-    a, b = text.index(BEGIN) + len(BEGIN), text.index(END)
-    path.write_text(text[:a] + "\n" + engines_table() + text[b:])
+    from ..outdir import replace_section
+
+    replace_section(path, BEGIN, END, engines_table())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
