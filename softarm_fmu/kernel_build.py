@@ -1,8 +1,9 @@
 """Compiling the toolbox's C kernels (``fmu_src/kernels/``) into shared libraries, on first use.
 
 A kernel is one C99 file that :mod:`ctypes` loads: :mod:`softarm_fmu.world.tube_kernel` (the
-tube's closest approach) and :mod:`softarm_fmu.fmi.exchange` (set, doStep and get of an FMU in
-one call).  :func:`build` compiles it with the project's C compiler
+tube's closest approach), :mod:`softarm_fmu.world.distance_kernel` (a recording's distances to
+its obstacles), :mod:`softarm_fmu.evaluation.metrics_kernel` (its per-sample metrics) and
+:mod:`softarm_fmu.fmi.exchange` (set, doStep and get of an FMU in one call).  :func:`build` compiles it with the project's C compiler
 (:func:`softarm_fmu.resources.compiler`) into ``kernels/`` of the build folder
 (:func:`softarm_fmu.resources.default_build_dir`), named by the digest of its source, the
 headers of its include folders and the command, so a changed source or header is rebuilt and

@@ -121,8 +121,11 @@ def _textbook_signed_distance(ob, p: np.ndarray) -> np.ndarray:
     length plus its inside part."""
     if isinstance(ob, Sphere):
         return np.linalg.norm(p - ob.center, axis=-1) - ob.radius
-    if isinstance(ob, Rectangle):
-        return np.linalg.norm(p - ob.closest_point(p), axis=-1)
+    if isinstance(ob, Rectangle):  # the closest point: the in-plane coordinates clipped to the half sizes
+        d = p - ob.center
+        a = np.clip(np.sum(d * ob.u, axis=-1), -0.5 * ob.size[0], 0.5 * ob.size[0])
+        b = np.clip(np.sum(d * ob.v, axis=-1), -0.5 * ob.size[1], 0.5 * ob.size[1])
+        return np.linalg.norm(p - (ob.center + a[..., None] * ob.u + b[..., None] * ob.v), axis=-1)
     d = np.abs(p - ob.center) - 0.5 * ob.size
     return np.linalg.norm(np.maximum(d, 0.0), axis=-1) + np.minimum(np.max(d, axis=-1), 0.0)
 

@@ -58,6 +58,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..errors import ParameterError
+from . import metrics_kernel
 
 __all__ = [
     "STALL_SPEED_M_S",
@@ -356,10 +357,19 @@ def obstacle_clearances(rec: Any, obstacles: Sequence[Any], r: float) -> tuple[n
         Of the backbone samples, minus ``r``.  The minimum over the first axis of both is
         :func:`clearances` with :func:`~softarm_fmu.world.obstacles.min_signed_distance`,
         value for value (a minimum and ``- r`` commute exactly).
+
+    Computed by the compiled kernel (:func:`softarm_fmu.world.distance_kernel.signed_distances`,
+    the same numbers) for spheres, rectangles and boxes where it is available, else by numpy.
     """
+    from ..world import distance_kernel
+
     x = np.asarray(rec.x_tip, dtype=float)
     body = np.asarray(rec.body, dtype=float)
     M, n = len(obstacles), len(x)
+    d_tip = distance_kernel.signed_distances(obstacles, x)
+    d_body = distance_kernel.signed_distances(obstacles, body, r) if d_tip is not None else None
+    if d_tip is not None and d_body is not None:  # compiled, the same numbers
+        return d_tip, d_body.reshape((M,) + body.shape[:2])
     d_tip = np.empty((M, n))
     d_body = np.empty((M,) + body.shape[:2])
     for j, ob in enumerate(obstacles):
@@ -392,6 +402,31 @@ def clearances(rec: Any, signed_distance: Callable[[np.ndarray], np.ndarray],
     d_tip = np.asarray(signed_distance(x), dtype=float).reshape(len(x))
     d_body = np.asarray(signed_distance(body.reshape(-1, 3)), dtype=float).reshape(body.shape[:2]) - r
     return d_tip, d_body
+
+
+def _trajectory_numpy(x: np.ndarray, dt: float, goals: np.ndarray, gi: np.ndarray, r_gl: float, q: np.ndarray,
+                      q_cmd: Any, q_min: np.ndarray, q_max: np.ndarray, atol: np.ndarray, length: np.ndarray,
+                      kappa: Any) -> metrics_kernel.Trajectory:
+    """:func:`softarm_fmu.evaluation.metrics_kernel.trajectory` by numpy (the kernel repeats these
+    operations): the per-sample metrics where the kernel is not available or a value is not finite."""
+    n = len(x)
+    # the tip's steps once, for the stalls, the speeds and the path length
+    steps_m = _row_norms(np.diff(x, axis=0)) if n > 1 else np.zeros(0)
+    speed = steps_m / dt
+    stalls = stall_intervals(x, dt, goals, gi, r_gl, speed=speed) if n else []
+    u = np.asarray(q_cmd, dtype=float)
+    sent = np.isfinite(u).all(axis=1)
+    out = (u[sent] < np.asarray(q_min)[None, :]) | (u[sent] > np.asarray(q_max)[None, :])
+    # np.isclose(q, limit, rtol=0, atol) without its generality: |q - limit| <= atol, or equal (infinities)
+    at_limit = ((np.abs(q - q_min) <= atol) | (np.abs(q - q_max) <= atol) | (q == q_min) | (q == q_max)).any(axis=1)
+    x3 = x if x.ndim == 2 else x[:, None]
+    d3 = (x3[3:] - 3.0 * x3[2:-1] + 3.0 * x3[1:-2] - x3[:-3]) / dt**3 if n >= 4 else np.zeros((0, 3))
+    return metrics_kernel.Trajectory(
+        steps_m, stalls, [float(np.min(_row_norms(x - g))) for g in goals] if n else [],
+        int(np.count_nonzero(np.any(out, axis=1))), np.count_nonzero(out, axis=0).tolist(),
+        int(np.count_nonzero(at_limit[:-1])), float(np.min(length)) if n else math.nan,
+        float(np.max(length)) if n else math.nan, float(np.max(speed)) if speed.size else 0.0,
+        float(np.max(kappa)) if n else math.nan, d3 * d3)
 
 
 def compute_metrics(
@@ -458,10 +493,15 @@ def compute_metrics(
     gi = np.asarray(getattr(rec, "goal_index", np.full(n, -1)), dtype=np.int64)
     if gi.shape != (n,) or np.any(gi[: max(n - 1, 0)] < 0):
         gi = current_goal_index(n, dt, reached)
-    # the tip's steps once, for the stalls, the speeds and the path length
-    steps_m = _row_norms(np.diff(x, axis=0)) if n > 1 else np.zeros(0)
-    speed = steps_m / dt
-    stalls = stall_intervals(x, dt, goals, gi, r_gl, speed=speed) if n else []
+    q = np.asarray(rec.q, dtype=float)
+    atol = 1e-9 * np.abs(np.asarray(q_max, dtype=float) - np.asarray(q_min, dtype=float))
+    length = np.asarray(rec.length, dtype=float)
+    # the per-sample metrics in one compiled pass where it is available (the same numbers)
+    tr = metrics_kernel.trajectory(x, dt, goals, gi, r_gl, STALL_SPEED_M_S, q, rec.q_cmd, q_min, q_max, atol,
+                                   length, rec.kappa) if n else None
+    if tr is None:
+        tr = _trajectory_numpy(x, dt, goals, gi, r_gl, q, rec.q_cmd, q_min, q_max, atol, length, rec.kappa)
+    steps_m, stalls = tr.steps_m, tr.stalls
     long_stalls = [(a, b) for a, b in stalls if b - a >= STALL_TIME_S - 1e-9]
     stalled = bool(long_stalls)
 
@@ -485,14 +525,8 @@ def compute_metrics(
     if tube is not None and tube.min_clearance < 0.0:
         collision = True
 
-    sat_total, sat_per = saturation_time(rec.q_cmd, dt, q_min, q_max)
-    q = np.asarray(rec.q, dtype=float)
-    atol = 1e-9 * np.abs(np.asarray(q_max, dtype=float) - np.asarray(q_min, dtype=float))
-    # np.isclose(q, limit, rtol=0, atol) without its generality: |q - limit| <= atol, or equal (infinities)
-    at_limit = ((np.abs(q - q_min) <= atol) | (np.abs(q - q_max) <= atol) | (q == q_min) | (q == q_max)).any(axis=1)
-    length = np.asarray(rec.length, dtype=float)
-    lmin = float(np.min(length)) if n else None
-    lmax = float(np.max(length)) if n else None
+    lmin = tr.length_min_m if n else None
+    lmax = tr.length_max_m if n else None
     n_steps = int(steps if steps is not None else max(n - 1, 0))
 
     m: dict[str, Any] = {
@@ -508,14 +542,14 @@ def compute_metrics(
         "min_tip_clearance_m": _num(tip_clear),
         "min_body_clearance_m": _num(body_clear),
         "path_length_m": float(np.sum(steps_m)) if n > 1 else 0.0,  # path_length(x)
-        "jerk_integral": jerk_integral(x, dt),
+        "jerk_integral": float(np.sum(tr.jerk_sq) * dt) if n >= 4 else 0.0,  # jerk_integral(x, dt)
         "length_min_m": _num(lmin),
         "length_max_m": _num(lmax),
         "length_band_m": _num(lmax - lmin) if n else None,
         "length_band_rel": _num((lmax - lmin) / l0) if n else None,
-        "actuator_saturation_s": sat_total,
-        "actuator_saturation_per_actuator_s": sat_per,
-        "state_at_limit_s": float(np.count_nonzero(at_limit[:-1]) * dt) if n > 1 else 0.0,
+        "actuator_saturation_s": float(tr.saturated_rows * dt),  # saturation_time(rec.q_cmd, dt, q_min, q_max)
+        "actuator_saturation_per_actuator_s": [c * dt for c in tr.saturated_per_actuator],
+        "state_at_limit_s": float(tr.at_limit_samples * dt) if n > 1 else 0.0,
         "steps": n_steps,
         "sim_time_s": float(n_steps * dt),
         "wall_time_s": _num(wall_time_s),
@@ -523,9 +557,9 @@ def compute_metrics(
         "dt": float(dt),
         "stall_start_s": _num(long_stalls[0][0]) if long_stalls else None,
         "longest_stall_s": float(max((b - a for a, b in stalls), default=0.0)),
-        "min_goal_distance_m": [float(np.min(_row_norms(x - g))) for g in goals] if n else [],
-        "max_tip_speed_m_s": float(np.max(speed)) if speed.size else 0.0,
-        "max_kappa_1_m": _num(float(np.max(rec.kappa))) if n else None,
+        "min_goal_distance_m": tr.goal_min_m if n else [],
+        "max_tip_speed_m_s": tr.max_speed_m_s if n > 1 else 0.0,
+        "max_kappa_1_m": _num(tr.max_kappa_1_m) if n else None,
         "mean_kappa_near_obstacles_1_m": mean_kappa_near,
     }
     if tube is not None:

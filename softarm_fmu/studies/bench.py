@@ -49,6 +49,7 @@ from ..evaluation.environments import check_duration, check_seed, environment_di
 from ..errors import ParameterError, RunInterrupted, SoftArmError
 from ..controller.gains import Gains
 from ..evaluation.metrics import STALL_SPEED_M_S, STALL_TIME_S, obstacle_clearances, wilson_interval
+from ..world import distance_kernel
 
 __all__ = [
     "run_one",
@@ -307,11 +308,15 @@ def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
     per = getattr(outcome, "obstacle_distances", None)
     if per is None:
         per = obstacle_clearances(rec, sc.obstacles, r)
+    # every obstacle's path segments in one compiled call where it applies (the same numbers)
+    segs = distance_kernel.path_segments(sc.obstacles, x, per[0], TOUCH_M, SEGMENT_SLACK) if n > 1 else None
     for j, ob in enumerate(sc.obstacles):
         d_tip, d_body = per[0][j], per[1][j]
         tip_min = float(d_tip.min())
         body_per_sample = d_body.min(axis=1)  # each sample's closest backbone point
-        if n > 1:
+        if segs is not None:
+            seg_min, touch = float(segs[0][j]), segs[1][j]
+        elif n > 1:
             seg_min, touch = path_segment_distance(ob, x, d_tip)
         else:
             seg_min, touch = tip_min, np.zeros(0, dtype=bool)

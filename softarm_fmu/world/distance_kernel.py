@@ -1,0 +1,158 @@
+"""The compiled signed distances of a recording to its obstacles (spheres, rectangles, boxes).
+
+``fmu_src/kernels/obstacle_distance.c`` repeats the numpy code of
+:mod:`softarm_fmu.world.obstacles` operation for operation -- ``signed_distance`` of a
+:class:`~softarm_fmu.world.obstacles.Sphere`, :class:`~softarm_fmu.world.obstacles.Rectangle`
+and :class:`~softarm_fmu.world.obstacles.Box`, and their exact ``segment_distance``
+(:func:`~softarm_fmu.world.obstacles.segment_candidates`) -- so its values are numpy's, bit for
+bit (``tests/test_distance_kernel.py``).  It serves the two passes over a whole recording that
+cost most outside the co-simulation once the loop itself is compiled:
+
+* :func:`signed_distances`: every sample's distance to every obstacle, what
+  :func:`softarm_fmu.evaluation.metrics.obstacle_clearances` returns;
+* :func:`path_segments`: the exact closest approach of the tip's straight path between samples,
+  searching only the segments whose 1-Lipschitz bound can hold it, what
+  :func:`softarm_fmu.studies.bench.path_segment_distance` returns per obstacle.
+
+Each returns ``None`` where the kernel does not apply (an obstacle of another class, a
+recording with a non-finite number) or cannot be had here (no compiler, a read-only build
+folder: :func:`status` says why); the callers then compute the same values with numpy.  The
+library is compiled on first use by :func:`softarm_fmu.kernel_build.build` and loaded with
+:mod:`ctypes`, as :mod:`softarm_fmu.world.tube_kernel` is.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..errors import BuildError
+from ..kernel_build import build
+
+__all__ = ["KIND_BOX", "KIND_RECT", "KIND_SPHERE", "NAME", "PAR", "library", "obstacle_parameters",
+           "path_segments", "signed_distances", "status"]
+
+#: The kernel's name: ``fmu_src/kernels/obstacle_distance.c``.
+NAME = "obstacle_distance"
+#: Obstacle kinds and doubles per obstacle (``OD_SPHERE``, ``OD_RECT``, ``OD_BOX``, ``OD_PAR``).
+KIND_SPHERE, KIND_RECT, KIND_BOX, PAR = 0, 1, 2, 14
+
+_D = ctypes.POINTER(ctypes.c_double)
+_I = ctypes.POINTER(ctypes.c_int)
+_B = ctypes.POINTER(ctypes.c_ubyte)
+_status: dict[str, Any] = {}
+
+
+@functools.lru_cache(maxsize=1)
+def library() -> Any:
+    """The loaded kernel (built if needed), or ``None`` if it cannot be had here (see :func:`status`)."""
+    try:
+        path = build(NAME)
+        lib = ctypes.CDLL(str(path))
+        sd, seg = lib.softarm_signed_distances, lib.softarm_path_segments
+    except (BuildError, OSError, AttributeError) as exc:
+        _status["reason"] = f"{type(exc).__name__}: {exc}"
+        return None
+    sd.restype = seg.restype = ctypes.c_int
+    sd.argtypes = [ctypes.c_long, _I, _D, ctypes.c_long, _D, ctypes.c_double, _D]
+    seg.argtypes = [ctypes.c_long, _D, ctypes.c_long, _I, _D, _D, ctypes.c_double, ctypes.c_double, _D, _B]
+    _status["reason"] = f"loaded {path}"
+    return lib
+
+
+def status() -> str:
+    """``"loaded <path>"``, or why the kernel is not available (after :func:`library` was called)."""
+    library()
+    return _status.get("reason", "not loaded")
+
+
+def obstacle_parameters(obstacles: Sequence[Any]) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(kind (M,) int32, par (M, PAR))`` as the kernel reads them, or ``None`` unless every
+    obstacle is exactly a Sphere, a Rectangle or a Box (a subclass may compute otherwise)."""
+    from .obstacles import Box, Rectangle, Sphere
+
+    kind = np.empty(len(obstacles), dtype=np.int32)
+    par = np.zeros((len(obstacles), PAR))
+    for m, ob in enumerate(obstacles):
+        t = type(ob)
+        if t is Sphere:
+            kind[m] = KIND_SPHERE
+            par[m, :4] = [*ob._c, ob.radius]
+        elif t is Rectangle:
+            kind[m] = KIND_RECT
+            par[m, :9] = ob._cuv
+            par[m, 9:12] = ob.normal
+            par[m, 12:] = ob._h
+        elif t is Box:
+            kind[m] = KIND_BOX
+            par[m, :6] = ob._ch
+        else:
+            return None
+    return kind, par
+
+
+def _finite(a: np.ndarray) -> np.ndarray | None:
+    a = np.ascontiguousarray(a, dtype=float)
+    return a if np.isfinite(a).all() else None
+
+
+def signed_distances(obstacles: Sequence[Any], points: np.ndarray, sub: float = 0.0) -> np.ndarray | None:
+    """``[ob.signed_distance(points) - sub for ob in obstacles]`` as one ``(M, N)`` array, the same
+    numbers; ``None`` where the kernel does not apply or is not available.
+
+    Parameters
+    ----------
+    obstacles : sequence of Obstacle
+    points : array_like, shape (N, 3)
+    sub : float
+        Subtracted from every distance (the arm's radius for the backbone).
+    """
+    lib = library()
+    kp = obstacle_parameters(obstacles) if lib is not None else None
+    pts = _finite(np.asarray(points, dtype=float).reshape(-1, 3)) if kp is not None else None
+    if pts is None or kp is None:
+        return None
+    kind, par = kp
+    out = np.empty((len(obstacles), len(pts)))
+    lib.softarm_signed_distances(len(obstacles), kind.ctypes.data_as(_I), par.ctypes.data_as(_D), len(pts),
+                                 pts.ctypes.data_as(_D), float(sub), out.ctypes.data_as(_D))
+    return out
+
+
+def path_segments(obstacles: Sequence[Any], x: np.ndarray, d_x: np.ndarray, touch_m: float,
+                  slack: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per obstacle, ``(min(seg), seg <= touch_m)`` of ``seg = ob.segment_distance(x[:-1], x[1:])``,
+    searching past two segments only those whose 1-Lipschitz bound (with ``slack``) can hold the
+    minimum or touch (:func:`softarm_fmu.studies.bench.path_segment_distance`, the same numbers).
+
+    Parameters
+    ----------
+    obstacles : sequence of Obstacle
+    x : (n, 3) array, n >= 2
+        Path samples.
+    d_x : (M, n) array
+        ``obstacles[j].signed_distance(x)``.
+
+    Returns
+    -------
+    (seg_min (M,), touch (M, n - 1) bool), or ``None`` where the kernel does not apply or is
+    not available.
+    """
+    lib = library()
+    kp = obstacle_parameters(obstacles) if lib is not None else None
+    xs = _finite(np.asarray(x, dtype=float).reshape(-1, 3)) if kp is not None else None
+    if xs is None or kp is None or len(xs) < 2:
+        return None
+    d = _finite(np.asarray(d_x, dtype=float).reshape(len(obstacles), len(xs)))
+    if d is None:
+        return None
+    kind, par = kp
+    M, n = len(obstacles), len(xs)
+    seg_min = np.empty(M)
+    touch = np.empty((M, n - 1), dtype=np.uint8)
+    lib.softarm_path_segments(n, xs.ctypes.data_as(_D), M, kind.ctypes.data_as(_I), par.ctypes.data_as(_D),
+                              d.ctypes.data_as(_D), float(touch_m), float(slack), seg_min.ctypes.data_as(_D),
+                              touch.ctypes.data_as(_B))
+    return seg_min, touch.view(bool)

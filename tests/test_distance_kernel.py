@@ -1,0 +1,154 @@
+"""The compiled signed distances of a recording to its obstacles (softarm_fmu.world.distance_kernel).
+
+Checked bit for bit against numpy's ``signed_distance`` and ``path_segment_distance`` (the
+code it repeats) on random walks past, into and through spheres, plates and boxes, and the
+path minimum against an independent reference, dense sampling of every segment.  Also: a
+rectangle's distance of a point does not depend on the batch it is computed in; the metrics
+and collision details of a bench run are the same with and without the kernel; obstacles of
+another class, non-finite points and a machine without a compiler fall back to numpy.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from softarm_fmu.evaluation.metrics import obstacle_clearances
+from softarm_fmu.studies import bench
+from softarm_fmu.world import distance_kernel
+from softarm_fmu.world.obstacles import Box, Rectangle, Sphere
+from test_bench import _fake_outcome
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _kernel_loaded() -> None:
+    if distance_kernel.library() is None:  # the CI machine has a compiler: this is a failure, not a skip
+        pytest.fail(f"the distance kernel did not load: {distance_kernel.status()}")
+
+
+def _obstacles(seed: int) -> list:
+    """Spheres, tilted plates (some vertical, some not) and boxes about the walks' region."""
+    rng = np.random.default_rng(seed)
+    obs: list = []
+    for _ in range(int(rng.integers(2, 6))):
+        c = rng.uniform([-0.08, -0.08, 0.02], [0.08, 0.08, 0.2])
+        k = int(rng.integers(3))
+        if k == 0:
+            obs.append(Sphere(c, float(rng.uniform(0.01, 0.04))))
+        elif k == 1:
+            u = rng.normal(size=3)
+            u /= np.linalg.norm(u)
+            v = np.cross(u, rng.normal(size=3))
+            v /= np.linalg.norm(v)
+            obs.append(Rectangle(c, u, v, rng.uniform(0.02, 0.12, 2)))
+        else:
+            obs.append(Box(c, rng.uniform(0.01, 0.08, 3)))
+    return obs
+
+
+def _walk(seed: int) -> np.ndarray:
+    """A tip path: a drift plus a random walk, with repeated samples and zero-length steps."""
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(2, 700))
+    x = np.array([0.0, 0.0, 0.1]) + np.cumsum(rng.normal(0.0, 0.002, (n, 3)), axis=0) \
+        + np.linspace(0.0, 1.0, n)[:, None] * rng.uniform(-0.12, 0.12, 3)
+    if seed % 3 == 0:
+        x = np.repeat(x, 2, axis=0)  # zero-length segments
+    if seed % 4 == 0:
+        x[len(x) // 2:] = x[len(x) // 2]  # the tip stops
+    return x
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_signed_distances_are_numpys(seed: int) -> None:
+    obs = _obstacles(seed)
+    # the walk, and every obstacle's centre and points about it (inside the solids, on the plates)
+    near = np.concatenate([ob.center + np.random.default_rng(seed).normal(0.0, 0.01, (20, 3)) for ob in obs])
+    x = np.concatenate([_walk(seed), [ob.center for ob in obs], near])
+    body = x[:, None, :] * np.linspace(0.2, 1.0, 11)[None, :, None]  # (n, 11, 3)
+    got = distance_kernel.signed_distances(obs, x)
+    assert got.shape == (len(obs), len(x))
+    assert np.array_equal(got, np.array([ob.signed_distance(x) for ob in obs]))
+    got_b = distance_kernel.signed_distances(obs, body, 0.015)
+    assert np.array_equal(got_b, np.array([ob.signed_distance(body.reshape(-1, 3)) - 0.015 for ob in obs]))
+    solid = [j for j, ob in enumerate(obs) if not isinstance(ob, Rectangle)]
+    assert all(np.any(got[j] < 0.0) for j in solid)  # points inside each solid
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_path_segments_are_numpys_and_the_exact_minimum(seed: int) -> None:
+    obs = _obstacles(seed)
+    x = _walk(seed)
+    d_x = np.array([ob.signed_distance(x) for ob in obs])
+    seg_min, touch = distance_kernel.path_segments(obs, x, d_x, bench.TOUCH_M, bench.SEGMENT_SLACK)
+    assert touch.dtype == bool and touch.shape == (len(obs), len(x) - 1)
+    # an independent reference: 41 points on every segment (the exact minimum is at most theirs,
+    # and at least theirs less half the spacing of the longest segment, the distance being 1-Lipschitz)
+    t = np.linspace(0.0, 1.0, 41)
+    pts = x[:-1, None, :] + t[None, :, None] * (x[1:] - x[:-1])[:, None, :]
+    half_gap = 0.5 * float(np.max(np.linalg.norm(np.diff(x, axis=0), axis=1))) / 40
+    for j, ob in enumerate(obs):
+        want_min, want_touch = bench.path_segment_distance(ob, x, d_x[j])
+        assert seg_min[j] == want_min and np.array_equal(touch[j], want_touch), (seed, j, ob)
+        dense = float(np.min(ob.signed_distance(pts.reshape(-1, 3))))
+        assert dense - half_gap - 1e-15 <= seg_min[j] <= dense + 1e-15, (seed, j, ob)
+
+
+def test_a_rectangles_distance_does_not_depend_on_its_batch() -> None:
+    """Each point's value alone, in a batch of 5 and of 2,000, on any machine: no BLAS in it."""
+    rng = np.random.default_rng(3)
+    plate = Rectangle([0.01, 0.02, 0.1], [0.6, 0.8, 0.0], [0.0, 0.0, 1.0], [0.1, 0.06])
+    p = rng.normal(0.0, 0.05, (2000, 3)) + np.array([0.0, 0.0, 0.1])
+    alone = np.array([float(plate.signed_distance(q)) for q in p[:5]])
+    assert np.array_equal(plate.signed_distance(p[:5]), alone)
+    assert np.array_equal(plate.signed_distance(p)[:5], alone)
+    # and the distance of the closest point, written out independently
+    cp = plate.closest_point(p)
+    assert np.allclose(plate.signed_distance(p), np.linalg.norm(p - cp, axis=1), rtol=0.0, atol=1e-15)
+
+
+def test_bench_details_are_the_same_without_the_kernel(monkeypatch: pytest.MonkeyPatch) -> None:
+    obs = [Sphere(np.array([0.03, 0.0, 0.05]), 0.02),
+           Rectangle(np.array([0.05, 0.0, 0.1]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), np.array([0.1, 0.1])),
+           Box(np.array([-0.05, 0.02, 0.05]), np.array([0.03, 0.04, 0.05]))]
+    x = _walk(7)
+    out = _fake_outcome(x, obs)
+    with_kernel = bench.collision_details(out, ("sphere", "plate", "box"))
+    dist = obstacle_clearances(out.result.rec, obs, out.result.plant.r)
+    monkeypatch.setattr(distance_kernel, "library", lambda: None)
+    assert distance_kernel.signed_distances(obs, x) is None
+    assert bench.collision_details(out, ("sphere", "plate", "box")) == with_kernel
+    numpy_dist = obstacle_clearances(out.result.rec, obs, out.result.plant.r)
+    assert all(np.array_equal(a, b) for a, b in zip(dist, numpy_dist))
+
+
+def test_other_classes_and_non_finite_points_are_left_to_numpy() -> None:
+    class Wider(Sphere):
+        def signed_distance(self, points):  # a subclass may compute otherwise
+            return super().signed_distance(points) - 0.01
+
+    x = _walk(2)
+    assert distance_kernel.signed_distances([Wider(np.array([0.0, 0.0, 0.1]), 0.02)], x) is None
+    s = Sphere(np.array([0.0, 0.0, 0.1]), 0.02)
+    bad = x.copy()
+    bad[1, 2] = math.nan
+    assert distance_kernel.signed_distances([s], bad) is None
+    d = np.array([s.signed_distance(x)])
+    assert distance_kernel.path_segments([s], x[:1], d[:, :1], bench.TOUCH_M, bench.SEGMENT_SLACK) is None
+    assert distance_kernel.path_segments([s], bad, d, bench.TOUCH_M, bench.SEGMENT_SLACK) is None
+    # obstacle_clearances of the subclass: numpy's, with its own distance
+    rec = _fake_outcome(x, [Wider(np.array([0.0, 0.0, 0.1]), 0.02)]).result.rec
+    d_tip, _ = obstacle_clearances(rec, [Wider(np.array([0.0, 0.0, 0.1]), 0.02)], 0.015)
+    assert np.array_equal(d_tip[0], s.signed_distance(x) - 0.01)
+
+
+def test_without_a_compiler_numpy_computes_and_says_why(no_compiler) -> None:
+    x = _walk(4)
+    obs = _obstacles(4)
+    assert distance_kernel.library() is None
+    assert "no C compiler found" in distance_kernel.status()
+    assert distance_kernel.signed_distances(obs, x) is None
+    rec = _fake_outcome(x, obs).result.rec
+    d_tip, d_body = obstacle_clearances(rec, obs, 0.015)
+    assert np.array_equal(d_tip, np.array([ob.signed_distance(x) for ob in obs]))
