@@ -2,7 +2,8 @@
 
 A kernel is one C99 file that :mod:`ctypes` loads: :mod:`softarm_fmu.world.tube_kernel` (the
 tube's closest approach), :mod:`softarm_fmu.world.distance_kernel` (a recording's distances to
-its obstacles), :mod:`softarm_fmu.evaluation.metrics_kernel` (its per-sample metrics) and
+its obstacles), :mod:`softarm_fmu.evaluation.metrics_kernel` (its per-sample metrics),
+:mod:`softarm_fmu.evaluation.env_kernel` (the bench's environments) and
 :mod:`softarm_fmu.fmi.exchange` (set, doStep and get of an FMU in one call).  :func:`build` compiles it with the project's C compiler
 (:func:`softarm_fmu.resources.compiler`) into ``kernels/`` of the build folder
 (:func:`softarm_fmu.resources.default_build_dir`), named by the digest of its source, the
@@ -45,7 +46,8 @@ def _digest(src: Path, include_dirs: Sequence[Path], cmd: Sequence[str]) -> str:
     return h.hexdigest()[:16]
 
 
-def build(name: str, include_dirs: Sequence[Path] = (), out_dir: Path | None = None) -> Path:
+def build(name: str, include_dirs: Sequence[Path] = (), out_dir: Path | None = None,
+          link: Sequence[str] = ()) -> Path:
     """The shared library of kernel ``name``, compiled unless it is already there.
 
     Parameters
@@ -56,6 +58,9 @@ def build(name: str, include_dirs: Sequence[Path] = (), out_dir: Path | None = N
         ``-I`` folders (their ``*.h`` files count in the digest).
     out_dir : Path, optional
         Where the library goes (default ``kernels/`` of the build folder).
+    link : sequence of str
+        Further arguments after the source (static libraries to link, defines); they count in
+        the digest.
 
     Returns
     -------
@@ -74,13 +79,13 @@ def build(name: str, include_dirs: Sequence[Path] = (), out_dir: Path | None = N
     out_dir = default_build_dir() / "kernels" if out_dir is None else Path(out_dir)
     cc = compiler()
     incs = [f"-I{d}" for d in include_dirs]
-    lib = out_dir / f"{name}-{_digest(src, include_dirs, [*cc, *FLAGS, *incs])}.so"
+    lib = out_dir / f"{name}-{_digest(src, include_dirs, [*cc, *FLAGS, *incs, *link])}.so"
     if lib.is_file():
         return lib
     out_dir.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{name}-", suffix=".so", dir=out_dir)
     os.close(fd)
-    cmd = [*cc, *FLAGS, *incs, str(src), "-o", tmp, "-lm"]
+    cmd = [*cc, *FLAGS, *incs, str(src), *link, "-o", tmp, "-lm"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, errors="replace")
         if proc.returncode != 0:

@@ -36,13 +36,14 @@ def nav_paths() -> dict[int, Path]:
 @pytest.fixture
 def no_compiler(monkeypatch: pytest.MonkeyPatch, tmp_path: Path):  # noqa: ANN201
     """A process in which no C compiler is found and the build folder is empty: the compiled
-    kernels (tube closest approach, FMI exchange, obstacle distances, trajectory metrics) are reloaded from nothing and cannot be
+    kernels (tube closest approach, FMI exchange, obstacle distances, trajectory metrics, environment sampler) are reloaded from nothing and cannot be
     built; yields the build folder.  The kernels' caches are emptied before and after."""
-    from softarm_fmu.evaluation import metrics_kernel
+    from softarm_fmu.evaluation import env_kernel, metrics_kernel
     from softarm_fmu.fmi import exchange
     from softarm_fmu.world import distance_kernel, tube_kernel
 
-    caches = (tube_kernel.library, exchange.library, distance_kernel.library, metrics_kernel.library)
+    caches = (tube_kernel.library, exchange.library, distance_kernel.library, metrics_kernel.library,
+              env_kernel.library)
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     monkeypatch.setenv("SOFTARM_BUILD_DIR", str(tmp_path / "build"))
     for cached in caches:

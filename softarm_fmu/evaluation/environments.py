@@ -85,6 +85,10 @@ ever runs a controller (nothing is selected by outcome).  Two distributions:
 
 Feasibility is checked without running any controller: only the geometric
 rules above decide whether an obstacle is kept (the same for every kind).
+
+:func:`generate` draws with the compiled sampler (:mod:`softarm_fmu.evaluation.env_kernel`:
+these draws and rules in C, on the same generator through numpy's C random library) where it
+can be built, else with the Python code below; the scenes are the same, byte for byte.
 """
 from __future__ import annotations
 
@@ -255,6 +259,16 @@ def _start_body(q: np.ndarray, r: float, l0: float, E: float, p0: float) -> np.n
     l = arm_length(q[5], float(np.sum(q[2:5])), r, E, p0, l0)
     s = np.linspace(0.0, l, N_BODY)
     return np.column_stack([np.full(N_BODY, q[0]), np.full(N_BODY, q[1]), s])
+
+
+@functools.lru_cache(maxsize=1)
+def _default_start_body() -> np.ndarray:
+    """:func:`_start_body` of the default start and Table 1, once per process (read-only)."""
+    from ..variables import Q_START_DEFAULT, TABLE1
+
+    body0 = _start_body(np.array(Q_START_DEFAULT, dtype=float), TABLE1["r"], TABLE1["l0"], TABLE1["E"], TABLE1["p0"])
+    body0.flags.writeable = False
+    return body0
 
 
 #: Corner index pairs of a box's 12 edges (corners in (sx, sy, sz) binary order).
@@ -670,7 +684,8 @@ def check_duration(duration: Any) -> float | None:
     return float(duration)
 
 
-def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None) -> Environment:
+def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None, *,
+             compiled: bool = True) -> Environment:
     """The random environment of ``seed`` drawn from ``spec`` (a name in :data:`SPECS` or a spec).
 
     Parameters
@@ -679,6 +694,10 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
     spec : str, PaperSpec, ClutterSpec or BodySpec
     duration : float, optional
         Simulated time [s]; default ``ceil(2.5 |goal - start tip| / v_d + 10)`` (``v_d`` = 0.025 m/s of the default gains).
+    compiled : bool
+        Draw with the compiled sampler where it is available
+        (:mod:`softarm_fmu.evaluation.env_kernel`: the same draws and rules, the same scene);
+        ``False``: always in Python.
 
     Raises
     ------
@@ -693,11 +712,31 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
 
     sp = resolve_spec(spec)
     duration = check_duration(duration)
-    rng = np.random.default_rng(check_seed(seed))
+    seed = check_seed(seed)
+    rng = np.random.default_rng(seed)
     q0 = np.array(Q_START_DEFAULT, dtype=float)
     r = TABLE1["r"]
-    body0 = _start_body(q0, r, TABLE1["l0"], TABLE1["E"], TABLE1["p0"])
+    body0 = _default_start_body()
     tip0 = body0[-1]
+    drawn = _draw_compiled(rng, sp, tip0, body0, r) if compiled else None
+    if drawn is None:
+        drawn = _draw_python(rng, sp, tip0, body0, r)
+    if not drawn[1]:
+        raise SoftArmError(f"no valid environment for seed {seed} ({sp.name} distribution) in {MAX_TRIES} attempts")
+    goal, obstacles, kinds = drawn
+    T = duration if duration is not None else float(math.ceil(2.5 * np.linalg.norm(goal - tip0) / V_D + 10.0))
+    sc = Scenario(name=scene_name(sp.name, seed), duration=T, q_start=q0, goals=[Goal(goal)],
+                  obstacles=obstacles, source=None,
+                  description=f"random environment of seed {seed} ({sp.name} distribution: "
+                              f"{', '.join(kinds)})")
+    return Environment(int(seed), sp.name, sc, tuple(kinds))
+
+
+def _draw_python(rng: np.random.Generator, sp: Any, tip0: np.ndarray, body0: np.ndarray,
+                 r: float) -> tuple[np.ndarray, list[Any], list[str]]:
+    """The rejection sampler of :func:`generate` in Python: ``(goal, obstacles, kinds)`` of the
+    first of :data:`MAX_TRIES` draws that passes every rule (no obstacles: none did)."""
+    goal = tip0
     for _ in range(MAX_TRIES):
         if isinstance(sp, PaperSpec):
             drawn = _draw_paper(rng, sp, tip0, body0, r)
@@ -717,13 +756,34 @@ def generate(seed: int, spec: SpecLike = "paper", duration: float | None = None)
             continue
         if float(min_signed_distance(obstacles, tip0[None, :])[0]) < SENSOR_RANGE + GOAL_MARGIN:
             continue
-        T = duration if duration is not None else float(math.ceil(2.5 * np.linalg.norm(goal - tip0) / V_D + 10.0))
-        sc = Scenario(name=scene_name(sp.name, seed), duration=T, q_start=q0, goals=[Goal(goal)],
-                      obstacles=obstacles, source=None,
-                      description=f"random environment of seed {seed} ({sp.name} distribution: "
-                                  f"{', '.join(kinds)})")
-        return Environment(int(seed), sp.name, sc, tuple(kinds))
-    raise SoftArmError(f"no valid environment for seed {seed} ({sp.name} distribution) in {MAX_TRIES} attempts")
+        return goal, obstacles, kinds
+    return goal, [], []
+
+
+def _draw_compiled(rng: np.random.Generator, sp: Any, tip0: np.ndarray, body0: np.ndarray,
+                   r: float) -> tuple[np.ndarray, list[Any], list[str]] | None:
+    """:func:`_draw_python` by the compiled sampler (:func:`softarm_fmu.evaluation.env_kernel.sample`,
+    the same draws and rules), the obstacles built here from its numbers; ``None`` where it does
+    not apply or is not available."""
+    from . import env_kernel
+
+    family = "paper" if isinstance(sp, PaperSpec) else ("body" if isinstance(sp, BodySpec) else "clutter")
+    out = env_kernel.sample(rng, sp, family, tuple(getattr(sp, "kinds", ())), tip0, body0, r, all_kinds=ALL_KINDS,
+                            family_kinds=PaperSpec().kinds if family == "paper" else ALL_KINDS,
+                            goal_margin=GOAL_MARGIN, sensor_range=SENSOR_RANGE, gap_slack=GAP_SLACK,
+                            max_tries=MAX_TRIES, obstacle_tries=OBSTACLE_TRIES)
+    if out is None:
+        return None
+    goal, drawn = out
+    obstacles: list[Any] = []
+    for _kind, cls, a in drawn:
+        if cls == "sphere":
+            obstacles.append(Sphere(np.array(a[:3]), a[3]))
+        elif cls == "rectangle":
+            obstacles.append(Rectangle(np.array(a[:3]), np.array(a[3:6]), np.array(a[6:9]), np.array(a[9:11])))
+        else:
+            obstacles.append(Box(np.array(a[:3]), np.array(a[3:6])))
+    return goal, obstacles, [k for k, _, _ in drawn]
 
 
 def make_environment(seed: int, spec: SpecLike = "paper", duration: float | None = None) -> Any:

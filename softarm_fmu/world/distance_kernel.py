@@ -29,7 +29,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import BuildError
-from ..kernel_build import build
+from ..kernel_build import build, kernel_source
 
 __all__ = ["KIND_BOX", "KIND_RECT", "KIND_SPHERE", "NAME", "PAR", "library", "obstacle_parameters",
            "path_segments", "signed_distances", "status"]
@@ -49,7 +49,7 @@ _status: dict[str, Any] = {}
 def library() -> Any:
     """The loaded kernel (built if needed), or ``None`` if it cannot be had here (see :func:`status`)."""
     try:
-        path = build(NAME)
+        path = build(NAME, include_dirs=[kernel_source(NAME).parent])  # obstacle_geometry.h
         lib = ctypes.CDLL(str(path))
         sd, seg = lib.softarm_signed_distances, lib.softarm_path_segments
     except (BuildError, OSError, AttributeError) as exc:

@@ -1,0 +1,173 @@
+"""The compiled sampler of the bench's environments (:func:`sample`), the same scenes as numpy's.
+
+``fmu_src/kernels/env_sampler.c`` runs the rejection sampler of
+:func:`softarm_fmu.evaluation.environments.generate` (``paper``, ``body``/``mixed`` and
+``clutter``) on the caller's :class:`numpy.random.Generator`, drawing through numpy's own C
+random library (``numpy/random/lib/libnpyrandom.a``, the functions ``Generator.random``,
+``.normal`` and ``.integers`` call, on the generator's ``bitgen_t``), so every number is drawn
+in numpy's order and is numpy's.  Its draws repeat the Python operations on each number in
+the same order, its rules decide as the Python rules do (the gap test's shortcuts are sound
+bounds either way; the exact gap is numpy's arithmetic, ``obstacle_geometry.h``), and the
+obstacles are then built in Python from the drawn numbers: the scenes are byte-identical to
+the Python sampler's (``tests/test_env_kernel.py``, thousands of seeds of every distribution).
+A scene costs about 0.05 ms instead of 1-2 ms.
+
+:func:`sample` returns ``None`` where the kernel cannot be had here (no compiler, no numpy
+random library, a read-only build folder: :func:`status` says why) or does not apply (a spec
+with a kind its family does not draw, more than 16 obstacles); ``generate`` then draws in
+Python.  Built on first use by :func:`softarm_fmu.kernel_build.build` and loaded with
+:mod:`ctypes`.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import BuildError, SoftArmError
+from ..kernel_build import build, kernel_source
+
+__all__ = ["NAME", "library", "sample", "status"]
+
+#: The kernel's name: ``fmu_src/kernels/env_sampler.c``.
+NAME = "env_sampler"
+#: Doubles of a drawn obstacle's constructor numbers (``ARGS``).
+ARGS = 11
+#: Obstacles the kernel's buffers hold (``MAX_OBSTACLES``).
+MAX_OBSTACLES = 16
+_FAMILY = {"paper": 0, "body": 1, "clutter": 2}
+_status: dict[str, Any] = {}
+
+
+def _numpy_random() -> tuple[Path, Path]:
+    """numpy's C include folder and its random library ``libnpyrandom.a``."""
+    root = Path(np.__file__).parent
+    return Path(np.get_include()), root / "random" / "lib" / "libnpyrandom.a"
+
+
+@functools.lru_cache(maxsize=1)
+def library() -> Any:
+    """The loaded kernel function (built if needed), or ``None`` (see :func:`status`)."""
+    inc, lib_a = _numpy_random()
+    if not lib_a.is_file() or not (inc / "numpy" / "random" / "bitgen.h").is_file():
+        _status["reason"] = f"numpy's C random library is not installed here ({lib_a})"
+        return None
+    try:
+        path = build(NAME, include_dirs=[kernel_source(NAME).parent, inc],
+                     link=[str(lib_a), f"-DSOFTARM_NUMPY_VERSION=\"{np.__version__}\""])
+        lib = ctypes.CDLL(str(path))
+        fn, n_spec = lib.softarm_env_sample, lib.softarm_env_spec_doubles
+    except (BuildError, OSError, AttributeError) as exc:
+        _status["reason"] = f"{type(exc).__name__}: {exc}"
+        return None
+    P, I = ctypes.c_void_p, ctypes.c_int
+    fn.restype = I
+    fn.argtypes = [P, I, P, I, P, I, P, P, I, I, P, P, P, P]
+    n_spec.restype = I
+    _status["reason"] = f"loaded {path}"
+    _status["spec_doubles"] = int(n_spec())
+    return fn
+
+
+def status() -> str:
+    """``"loaded <path>"``, or why the kernel is not available (after :func:`library` was called)."""
+    library()
+    return _status.get("reason", "not loaded")
+
+
+def _pair(spec: Any, name: str) -> list[float]:
+    v = getattr(spec, name, (0.0, 0.0))
+    return [float(v[0]), float(v[1])]
+
+
+@functools.lru_cache(maxsize=64)
+def _spec_array(spec: Any, r: float, goal_margin: float, sensor_range: float, gap_slack: float) -> np.ndarray:
+    """:func:`_spec_numbers` as a read-only array, once per spec (the specs are frozen)."""
+    a = np.array(_spec_numbers(spec, r, goal_margin, sensor_range, gap_slack), dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+def _spec_numbers(spec: Any, r: float, goal_margin: float, sensor_range: float, gap_slack: float) -> list[float]:
+    """The spec's numbers in the kernel's ``spec_t`` order (zeros for what the family lacks)."""
+    g = functools.partial(getattr, spec)
+    fp = getattr(spec, "float_plate", ((0.0, 0.0), (0.0, 0.0)))
+    out = [*_pair(spec, "goal_distance"), *_pair(spec, "goal_height"), *_pair(spec, "n_obstacles"),
+           *_pair(spec, "along"), float(g("lateral_sigma")), float(g("yaw", 0.0)), float(g("max_walls", 0)),
+           float(g("max_fences", 0))]
+    for name in ("wall_width",):
+        out += _pair(spec, name)
+    out.append(float(g("wall_top", 0.0)))
+    for name in ("plate_width", "plate_height", "plate_dip", "sphere_radius", "sphere_lift", "float_radius",
+                 "float_vertical"):
+        out += _pair(spec, name)
+    out += [float(fp[0][0]), float(fp[0][1]), float(fp[1][0]), float(fp[1][1])]
+    for name in ("low_radius", "low_depth", "box_side", "box_height", "curtain_width", "curtain_dip",
+                 "fence_width", "fence_height"):
+        out += _pair(spec, name)
+    out.append(float(g("min_gap", 0.0)))
+    out += [*_pair(spec, "vertical"), *_pair(spec, "rect_width"), *_pair(spec, "rect_height"),
+            float(g("rect_yaw", 0.0)), float(g("p_sphere", 0.0))]
+    # the rules' constants, each computed as the Python rules compute it
+    out += [float(r), r + goal_margin, sensor_range + goal_margin, float(goal_margin), float(gap_slack)]
+    return out
+
+
+def sample(rng: np.random.Generator, spec: Any, family: str, kinds: tuple[str, ...], tip0: np.ndarray,
+           body0: np.ndarray, r: float, *, all_kinds: tuple[str, ...], family_kinds: tuple[str, ...],
+           goal_margin: float, sensor_range: float, gap_slack: float, max_tries: int,
+           obstacle_tries: int) -> tuple[np.ndarray, list[tuple[str, str, list[float]]]] | None:
+    """One environment drawn from ``rng`` by the compiled sampler, or ``None`` where it does not apply.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Advanced in place, as the Python sampler advances it.
+    spec : PaperSpec, BodySpec or ClutterSpec
+    family : {"paper", "body", "clutter"}
+    kinds : tuple of str
+        The spec's kinds (``clutter``: ignored).
+    tip0, body0 : arrays
+        The start tip (3,) and backbone (N_BODY, 3).
+    all_kinds, family_kinds
+        ``ALL_KINDS`` (the kernel's kind codes) and the kinds this family can draw.
+
+    Returns
+    -------
+    (goal (3,), [(kind, class name, constructor numbers), ...])
+
+    Raises
+    ------
+    SoftArmError
+        No valid environment in ``max_tries`` attempts (as ``generate`` raises it).
+    """
+    fn = library()
+    if fn is None or family not in _FAMILY or int(spec.n_obstacles[1]) > MAX_OBSTACLES:
+        return None
+    if family != "clutter" and not all(k in family_kinds for k in kinds):
+        return None  # the Python sampler names the bad kind when it draws it
+    codes = np.array([all_kinds.index(k) for k in kinds] if family != "clutter" else [0], dtype=np.int32)
+    nums = _spec_array(spec, r, goal_margin, sensor_range, gap_slack)
+    if len(nums) != _status["spec_doubles"]:
+        raise SoftArmError(f"the environment kernel reads {_status['spec_doubles']} spec numbers, "
+                           f"{len(nums)} were packed: the kernel and softarm_fmu.evaluation.env_kernel disagree")
+    t0 = np.ascontiguousarray(tip0, dtype=float).reshape(3)
+    b0 = np.ascontiguousarray(body0, dtype=float).reshape(-1, 3)
+    goal = np.empty(3)
+    kind = np.empty(MAX_OBSTACLES, dtype=np.int32)
+    cls = np.empty(MAX_OBSTACLES, dtype=np.int32)
+    args = np.empty((MAX_OBSTACLES, ARGS))
+    bg = rng.bit_generator
+    with bg.lock:
+        n = fn(bg.ctypes.bit_generator.value, _FAMILY[family], nums.ctypes.data, len(nums), codes.ctypes.data,
+               len(codes), t0.ctypes.data, b0.ctypes.data, int(max_tries), int(obstacle_tries), goal.ctypes.data,
+               kind.ctypes.data, cls.ctypes.data, args.ctypes.data)
+    if n < 0:
+        return None
+    if n == 0:
+        return goal, []
+    names = ("sphere", "rectangle", "box")
+    return goal, [(all_kinds[int(kind[j])], names[int(cls[j])], args[j].tolist()) for j in range(n)]
