@@ -27,10 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import BuildError, SoftArmError
+from ..errors import BuildError, ParameterError, SoftArmError
 from ..kernel_build import build, kernel_source
 
-__all__ = ["NAME", "library", "sample", "status"]
+__all__ = ["NAME", "SPEC_LAYOUT", "library", "sample", "status"]
 
 #: The kernel's name: ``fmu_src/kernels/env_sampler.c``.
 NAME = "env_sampler"
@@ -78,9 +78,15 @@ def status() -> str:
     return _status.get("reason", "not loaded")
 
 
-def _pair(spec: Any, name: str) -> list[float]:
-    v = getattr(spec, name, (0.0, 0.0))
-    return [float(v[0]), float(v[1])]
+#: The spec's fields in the order of the kernel's ``spec_t``, with their number of values; a
+#: field the spec's class lacks (``clutter``'s walls, ``paper``'s boxes) is packed as zeros.
+SPEC_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("goal_distance", 2), ("goal_height", 2), ("n_obstacles", 2), ("along", 2), ("lateral_sigma", 1), ("yaw", 1),
+    ("max_walls", 1), ("max_fences", 1), ("wall_width", 2), ("wall_top", 1), ("plate_width", 2),
+    ("plate_height", 2), ("plate_dip", 2), ("sphere_radius", 2), ("sphere_lift", 2), ("float_radius", 2),
+    ("float_vertical", 2), ("float_plate", 4), ("low_radius", 2), ("low_depth", 2), ("box_side", 2),
+    ("box_height", 2), ("curtain_width", 2), ("curtain_dip", 2), ("fence_width", 2), ("fence_height", 2),
+    ("min_gap", 1), ("vertical", 2), ("rect_width", 2), ("rect_height", 2), ("rect_yaw", 1), ("p_sphere", 1))
 
 
 @functools.lru_cache(maxsize=64)
@@ -92,28 +98,15 @@ def _spec_array(spec: Any, r: float, goal_margin: float, sensor_range: float, ga
 
 
 def _spec_numbers(spec: Any, r: float, goal_margin: float, sensor_range: float, gap_slack: float) -> list[float]:
-    """The spec's numbers in the kernel's ``spec_t`` order (zeros for what the family lacks)."""
-    g = functools.partial(getattr, spec)
-    fp = getattr(spec, "float_plate", ((0.0, 0.0), (0.0, 0.0)))
-    out = [*_pair(spec, "goal_distance"), *_pair(spec, "goal_height"), *_pair(spec, "n_obstacles"),
-           *_pair(spec, "along"), float(g("lateral_sigma")), float(g("yaw", 0.0)), float(g("max_walls", 0)),
-           float(g("max_fences", 0))]
-    for name in ("wall_width",):
-        out += _pair(spec, name)
-    out.append(float(g("wall_top", 0.0)))
-    for name in ("plate_width", "plate_height", "plate_dip", "sphere_radius", "sphere_lift", "float_radius",
-                 "float_vertical"):
-        out += _pair(spec, name)
-    out += [float(fp[0][0]), float(fp[0][1]), float(fp[1][0]), float(fp[1][1])]
-    for name in ("low_radius", "low_depth", "box_side", "box_height", "curtain_width", "curtain_dip",
-                 "fence_width", "fence_height"):
-        out += _pair(spec, name)
-    out.append(float(g("min_gap", 0.0)))
-    out += [*_pair(spec, "vertical"), *_pair(spec, "rect_width"), *_pair(spec, "rect_height"),
-            float(g("rect_yaw", 0.0)), float(g("p_sphere", 0.0))]
-    # the rules' constants, each computed as the Python rules compute it
-    out += [float(r), r + goal_margin, sensor_range + goal_margin, float(goal_margin), float(gap_slack)]
-    return out
+    """The spec's numbers in the kernel's ``spec_t`` order (:data:`SPEC_LAYOUT`), then the rules'
+    constants, each computed as the Python rules compute it."""
+    out: list[float] = []
+    for name, count in SPEC_LAYOUT:
+        v = np.ravel(np.asarray(getattr(spec, name, [0.0] * count), dtype=float)).tolist()
+        if len(v) != count:
+            raise ParameterError(f"{type(spec).__name__}.{name} = {getattr(spec, name)!r}: expected {count} number(s)")
+        out += v
+    return out + [float(r), r + goal_margin, sensor_range + goal_margin, float(goal_margin), float(gap_slack)]
 
 
 def sample(rng: np.random.Generator, spec: Any, family: str, kinds: tuple[str, ...], tip0: np.ndarray,
@@ -150,7 +143,10 @@ def sample(rng: np.random.Generator, spec: Any, family: str, kinds: tuple[str, .
     if family != "clutter" and not all(k in family_kinds for k in kinds):
         return None  # the Python sampler names the bad kind when it draws it
     codes = np.array([all_kinds.index(k) for k in kinds] if family != "clutter" else [0], dtype=np.int32)
-    nums = _spec_array(spec, r, goal_margin, sensor_range, gap_slack)
+    try:
+        nums = _spec_array(spec, r, goal_margin, sensor_range, gap_slack)
+    except (ParameterError, TypeError, ValueError):
+        return None  # a malformed spec: the Python sampler says what is wrong with it
     if len(nums) != _status["spec_doubles"]:
         raise SoftArmError(f"the environment kernel reads {_status['spec_doubles']} spec numbers, "
                            f"{len(nums)} were packed: the kernel and softarm_fmu.evaluation.env_kernel disagree")
