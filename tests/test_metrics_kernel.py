@@ -87,9 +87,8 @@ def test_the_kernels_parts_are_the_public_functions(seed: int) -> None:
     tr = metrics_kernel.trajectory(x, dt, rec.goals, rec.goal_index, 0.02, M.STALL_SPEED_M_S, rec.q, rec.q_cmd,
                                    Q_MIN, Q_MAX, atol, rec.length, rec.kappa)
     assert tr.stalls == M.stall_intervals(x, dt, rec.goals, rec.goal_index, 0.02)
-    total, per = M.saturation_time(rec.q_cmd, dt, Q_MIN, Q_MAX)
-    assert tr.saturated_rows * dt == total and [c * dt for c in tr.saturated_per_actuator] == per
-    assert float(np.sum(tr.jerk_sq) * dt) == M.jerk_integral(x, dt)
+    assert (tr.saturation_s, tr.saturation_per_actuator_s) == M.saturation_time(rec.q_cmd, dt, Q_MIN, Q_MAX)
+    assert tr.jerk_integral == M.jerk_integral(x, dt)
     assert float(np.sum(tr.steps_m)) == M.path_length(x)
     assert np.array_equal(tr.steps_m / dt, M.tip_speed(x, dt))
     # written out independently: the closest approach to each goal, the ranges, a state on a limit

@@ -414,19 +414,14 @@ def _trajectory_numpy(x: np.ndarray, dt: float, goals: np.ndarray, gi: np.ndarra
     steps_m = _row_norms(np.diff(x, axis=0)) if n > 1 else np.zeros(0)
     speed = steps_m / dt
     stalls = stall_intervals(x, dt, goals, gi, r_gl, speed=speed) if n else []
-    u = np.asarray(q_cmd, dtype=float)
-    sent = np.isfinite(u).all(axis=1)
-    out = (u[sent] < np.asarray(q_min)[None, :]) | (u[sent] > np.asarray(q_max)[None, :])
+    sat_total, sat_per = saturation_time(q_cmd, dt, q_min, q_max)
     # np.isclose(q, limit, rtol=0, atol) without its generality: |q - limit| <= atol, or equal (infinities)
     at_limit = ((np.abs(q - q_min) <= atol) | (np.abs(q - q_max) <= atol) | (q == q_min) | (q == q_max)).any(axis=1)
-    x3 = x if x.ndim == 2 else x[:, None]
-    d3 = (x3[3:] - 3.0 * x3[2:-1] + 3.0 * x3[1:-2] - x3[:-3]) / dt**3 if n >= 4 else np.zeros((0, 3))
     return metrics_kernel.Trajectory(
-        steps_m, stalls, [float(np.min(_row_norms(x - g))) for g in goals] if n else [],
-        int(np.count_nonzero(np.any(out, axis=1))), np.count_nonzero(out, axis=0).tolist(),
+        steps_m, stalls, [float(np.min(_row_norms(x - g))) for g in goals] if n else [], sat_total, sat_per,
         int(np.count_nonzero(at_limit[:-1])), float(np.min(length)) if n else math.nan,
         float(np.max(length)) if n else math.nan, float(np.max(speed)) if speed.size else 0.0,
-        float(np.max(kappa)) if n else math.nan, d3 * d3)
+        float(np.max(kappa)) if n else math.nan, jerk_integral(x, dt))
 
 
 def compute_metrics(
@@ -542,13 +537,13 @@ def compute_metrics(
         "min_tip_clearance_m": _num(tip_clear),
         "min_body_clearance_m": _num(body_clear),
         "path_length_m": float(np.sum(steps_m)) if n > 1 else 0.0,  # path_length(x)
-        "jerk_integral": float(np.sum(tr.jerk_sq) * dt) if n >= 4 else 0.0,  # jerk_integral(x, dt)
+        "jerk_integral": tr.jerk_integral,
         "length_min_m": _num(lmin),
         "length_max_m": _num(lmax),
         "length_band_m": _num(lmax - lmin) if n else None,
         "length_band_rel": _num((lmax - lmin) / l0) if n else None,
-        "actuator_saturation_s": float(tr.saturated_rows * dt),  # saturation_time(rec.q_cmd, dt, q_min, q_max)
-        "actuator_saturation_per_actuator_s": [c * dt for c in tr.saturated_per_actuator],
+        "actuator_saturation_s": tr.saturation_s,
+        "actuator_saturation_per_actuator_s": tr.saturation_per_actuator_s,
         "state_at_limit_s": float(tr.at_limit_samples * dt) if n > 1 else 0.0,
         "steps": n_steps,
         "sim_time_s": float(n_steps * dt),

@@ -6,7 +6,8 @@ actuator states and set-points, length and curvature besides the clearances: the
 the stall intervals (:func:`~softarm_fmu.evaluation.metrics.stall_intervals`), each goal's
 closest approach, the saturation counts (:func:`~softarm_fmu.evaluation.metrics.saturation_time`),
 the samples with a state on a limit, the length range, the largest speed and curvature, and
-the squared third differences of :func:`~softarm_fmu.evaluation.metrics.jerk_integral`.  Each
+the squared third differences of :func:`~softarm_fmu.evaluation.metrics.jerk_integral` (summed
+here by numpy).  Each
 value is computed by the operations numpy performs on that number, in the same order, so
 :func:`compute_metrics` gives the same metrics with and without it, bit for bit
 (``tests/test_metrics_kernel.py``); the whole-array sums (path length, jerk) stay numpy's,
@@ -73,29 +74,27 @@ class Trajectory:
         :func:`~softarm_fmu.evaluation.metrics.stall_intervals`.
     goal_min_m : list of float
         Smallest tip distance to each goal.
-    saturated_rows : int
-        Steps in which any sent set-point was outside its range.
-    saturated_per_actuator : list of int
-        The same per actuator.
+    saturation_s, saturation_per_actuator_s : float, list of float
+        :func:`~softarm_fmu.evaluation.metrics.saturation_time`.
     at_limit_samples : int
         Samples ``k < n - 1`` with an actuator state on a limit.
     length_min_m, length_max_m, max_speed_m_s, max_kappa_1_m : float
         (``max_speed_m_s`` 0 for one sample.)
-    jerk_sq : (max(n - 3, 0), 3) array
-        The squared third differences of the tip path over ``dt**3``.
+    jerk_integral : float
+        :func:`~softarm_fmu.evaluation.metrics.jerk_integral`.
     """
 
     steps_m: np.ndarray
     stalls: list[tuple[float, float]]
     goal_min_m: list[float]
-    saturated_rows: int
-    saturated_per_actuator: list[int]
+    saturation_s: float
+    saturation_per_actuator_s: list[float]
     at_limit_samples: int
     length_min_m: float
     length_max_m: float
     max_speed_m_s: float
     max_kappa_1_m: float
-    jerk_sq: np.ndarray
+    jerk_integral: float
 
 
 def _c(a: Any, dtype: Any = float) -> np.ndarray:
@@ -151,6 +150,8 @@ def trajectory(x: np.ndarray, dt: float, goals: np.ndarray, goal_index: np.ndarr
     counts = lng[n:].tolist()
     e = lng[: counts[0]].tolist()
     lmin, lmax, vmax, kmax = dbl[m1 + 3 * m3 + G:].tolist()
+    # the counts times dt, and numpy's sum of the squared third differences, as the metrics compute them
+    jerk = float(np.sum(dbl[m1: m1 + 3 * m3].reshape(m3, 3)) * dt) if m3 else 0.0
     return Trajectory(dbl[:m1], [(k * dt, j * dt) for k, j in zip(e[0::2], e[1::2])],
-                      dbl[m1 + 3 * m3: m1 + 3 * m3 + G].tolist(), counts[1], counts[3:], counts[2], lmin, lmax,
-                      vmax, kmax, dbl[m1: m1 + 3 * m3].reshape(m3, 3))
+                      dbl[m1 + 3 * m3: m1 + 3 * m3 + G].tolist(), float(counts[1] * dt), [c * dt for c in counts[3:]],
+                      counts[2], lmin, lmax, vmax, kmax, jerk)
