@@ -22,7 +22,8 @@ are the functions' own wall times:
   (``obstacle_clearances``), the **collision details** and the **final speed**; the
   **rest** is the run's time not in any of them (row building, scenario and result objects).
 
-Printed per engine: milliseconds per run for each part, and the fraction of the run outside
+Printed first: whether each compiled kernel of the metrics and the environments is loaded (or why
+not: then numpy or Python computes the same values, slower).  Printed per engine: milliseconds per run for each part, and the fraction of the run outside
 the co-simulation, ``1 - wall_time_s / run time`` (``bench_bench.py``'s "outside loop" of a
 serial bench).  The wrappers add about a microsecond per call.
 """
@@ -120,6 +121,13 @@ def main(argv: list[str] | None = None) -> int:
     nav = str(build_nav_fmu(args.fmi)) if "c" in engines else None
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(f"run costs: {args.seeds} seeds of {args.env} ({args.avoidance} avoidance) x 3 runs, serial, FMI {args.fmi}.0")
+    from softarm_fmu.evaluation import env_kernel, metrics_kernel
+    from softarm_fmu.world import distance_kernel, tube_kernel
+
+    kernels = {"environments": env_kernel, "tube": tube_kernel, "distances": distance_kernel,
+               "trajectory metrics": metrics_kernel}
+    for label, mod in kernels.items():  # compiled or numpy: what the numbers below measured
+        print(f"  kernel {label}: {mod.status()}")
     out = []
     for e in engines:
         m = measure(e, seeds, args.env, args.avoidance, fmu, nav)
