@@ -104,3 +104,15 @@ def test_the_spec_is_packed_as_the_kernel_reads_it() -> None:
                       tuple(x + 1 for x in v) if isinstance(v, tuple) else v + 1)
             assert env_kernel._spec_numbers(dataclasses.replace(spec, **{f.name: bumped}), 0.015, 0.01, 0.04,
                                             1e-9) != base, (type(spec).__name__, f.name)
+
+
+def test_without_numpys_random_library_python_draws_and_says_why(monkeypatch, tmp_path) -> None:
+    monkeypatch.setattr(env_kernel, "_numpy_random", lambda: (tmp_path, tmp_path / "libnpyrandom.a"))
+    env_kernel.library.cache_clear()
+    try:
+        assert env_kernel.library() is None
+        assert "numpy's C random library is not installed here" in env_kernel.status()
+        assert str(tmp_path / "libnpyrandom.a") in env_kernel.status()
+        assert _scene(E.generate(9, "paper")) == _scene(E.generate(9, "paper", compiled=False))
+    finally:
+        env_kernel.library.cache_clear()
