@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from softarm_fmu.errors import BuildError, ParameterError
 from softarm_fmu import kernel_build
@@ -201,3 +202,44 @@ def test_the_kernels_lower_bounds_are_sound_and_tighter_than_lipschitz(seed: int
     if path == "smooth" and n == 33:
         g = np.concatenate(gains)
         assert g.size and np.median(g) > 1e-3  # a millimetre or more tighter in the typical case
+
+
+def _arc_points(c: tuple, n: int) -> np.ndarray:
+    """n points of the arc of configuration c = (bx, by, kappa, phi, l), written out independently:
+    p(s) = base + (1 - cos ks) / k (cos phi, sin phi, 0) + (0, 0, sin ks / k), straight for k = 0."""
+    bx, by, k, phi, l = c
+    s = np.linspace(0.0, l, n)
+    if k == 0.0:
+        rho, z = np.zeros(n), s
+    else:
+        rho, z = (1.0 - np.cos(k * s)) / k, np.sin(k * s) / k
+    return np.column_stack([bx + rho * math.cos(phi), by + rho * math.sin(phi), z])
+
+
+@pytest.mark.parametrize("scale", [1e-4, 1e-2, 1.0])
+def test_the_drift_bound_holds_between_any_two_arcs(scale: float) -> None:
+    """Every point of b's arc is within drift(a, b) of a's arc (a's arc sampled densely: within the
+    bound plus half its sample spacing), for small steps like a recording's and for large jumps;
+    and the bound is not vacuous for the small steps."""
+    rng = np.random.default_rng(int(1 / scale))
+    for _ in range(150):
+        a = (rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), abs(rng.normal(0.0, 5.0)) * (rng.random() < 0.8),
+             rng.uniform(-math.pi, math.pi), rng.uniform(0.06, 0.32))
+        step = rng.normal(0.0, scale, 5) * np.array([0.1, 0.1, 10.0, 1.0, 0.1])
+        b = (a[0] + step[0], a[1] + step[1], max(0.0, a[2] + step[2]), a[3] + step[3], max(0.01, a[4] + step[4]))
+        d = tube_kernel.drift(a, b)
+        pa, pb = _arc_points(a, 20_001), _arc_points(b, 401)
+        h = a[4] / 20_000
+        gap = float(np.max(cKDTree(pa).query(pb)[0]))  # the farthest point of b from a's points
+        assert gap <= d + 0.5 * h + 1e-12, (a, b, gap, d)
+        if scale == 1e-4:
+            assert d < 0.01  # a recording's step: a bound of millimetres, not of the arm's length
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_any_hint_gives_the_same_closest_approach(seed: int) -> None:
+    cfg = _smooth(300, seed)
+    obs = _obstacles(seed, True)
+    want = tube_closest(*cfg, obs, 0.015, kernel="numpy")
+    for hint in (None, -1, 0, want[1], 299, 10_000):
+        assert tube_closest(*cfg, obs, 0.015, kernel="c", hint=hint) == want, hint

@@ -340,11 +340,28 @@ static int by_bound(const void *pa, const void *pb) {
  * smallest refined distance minus r over the configurations that can hold the minimum, at
  * configuration best_k[m] (the first among equal) and arc length best_s[m]; +inf and -1 where
  * none can.  `upper` is a value the minimum is known not to exceed (the spheres' closest
- * distance, +inf without spheres).  n_coarse: samples of the coarse pass (every 4th of
+ * distance, +inf without spheres).  hint: a configuration sampled first (-1: none; any
+ * value gives the same result).  n_coarse: samples of the coarse pass (every 4th of
  * n_samples), 0 for none.  Returns 0, or -1 if memory ran out (nothing is then written). */
+/* How far the arc of configuration b strays from that of configuration a: every point of b's arc is
+ * within this distance of a point of a's arc, so b's distance to an obstacle is at least a's less
+ * it (the distance is 1-Lipschitz).  With p(s) = (bx + rho(s) cos phi, by + rho(s) sin phi, z(s))
+ * and (rho, z)(s) = int_0^s (sin kappa t, cos kappa t) dt, the point s of both arcs (s up to the
+ * shorter length) is apart by at most |d base| + (s^2 / 2) |d kappa| (the derivative of (rho, z)
+ * in kappa is at most int_0^s t dt) + rho_a(s) |d phi| (rho_a(s) <= min(s, kappa_a s^2 / 2));
+ * b's points past a's length are within their arc length of b's point there.  L, the longer
+ * length, bounds s.  With a relative and an absolute slack far above the rounding of the points. */
+static double drift(const config *a, double phi_a, const config *b, double phi_b) {
+    double L = dmax(a->l, b->l);
+    double rho = dmin(L, 0.5 * a->kappa * L * L);
+    double d = hypot(b->bx - a->bx, b->by - a->by) + 0.5 * L * L * fabs(b->kappa - a->kappa) +
+               rho * fabs(phi_b - phi_a) + dmax(b->l - a->l, 0.0);
+    return d * (1.0 + 1e-9) + 1e-12 * (1.0 + fabs(a->bx) + fabs(a->by) + L);
+}
+
 int softarm_tube_closest(long P, const double *bx, const double *by, const double *kappa, const double *phi,
                          const double *l, long M, const int *kind, const double *par, double r,
-                         double upper, int n_samples, int n_coarse, int n_brackets, double tol,
+                         double upper, long hint, int n_samples, int n_coarse, int n_brackets, double tol,
                          double margin, double *best_v, long *best_k, double *best_s) {
     long n_cand = P * M;
     candidate *cand = malloc((size_t)(n_cand > 0 ? n_cand : 1) * sizeof *cand);
@@ -354,13 +371,15 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
     int *jbuf = malloc((size_t)(2 * n_samples + 2) * sizeof *jbuf);
     double *pts = malloc((size_t)(6 * (n_coarse > 0 ? n_coarse : 1)) * sizeof *pts);
     double *fpts = malloc((size_t)(6 * n_samples) * sizeof *fpts);
-    if (!cand || !cfg || !f || !jbuf || !pts || !fpts) {
+    long *anchor = malloc((size_t)(M > 0 ? M : 1) * sizeof *anchor);
+    if (!cand || !cfg || !f || !jbuf || !pts || !fpts || !anchor) {
         free(cand);
         free(cfg);
         free(f);
         free(jbuf);
         free(pts);
         free(fpts);
+        free(anchor);
         return -1;
     }
     for (long k = 0; k < P; k++) cfg[k] = config_at(k, bx, by, kappa, phi, l);
@@ -369,19 +388,38 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
         best_v[m] = INFINITY;
         best_k[m] = -1;
         best_s[m] = 0.0;
+        anchor[m] = -1;
     }
-    for (long k = 0; k < P; k++) {
-        /* the coarse samples' points once per configuration, for every obstacle */
-        if (n_coarse) rotated_points(&cfg[k], n_coarse, pts);
+    /* the coarse bound of every configuration and obstacle, or one implied by a computed one: a
+     * configuration whose arc strays from an earlier one's (its obstacle's anchor) by less than that
+     * one's bound exceeds `upper` (+ margin) gets the difference, a lower bound that cannot hold the
+     * minimum either, without its samples.  The hint's configuration (the caller's guess of the
+     * closest one, -1: none) is sampled first, so that `upper` is low from the start. */
+    for (long i = -1; i < P; i++) {
+        long k = i < 0 ? hint : i;
+        if (k < 0 || k >= P || (i >= 0 && k == hint)) continue;
+        int have_pts = 0;
         for (long m = 0; m < M; m++) {
             candidate *cd = &cand[m * P + k];
             cd->k = k;
             cd->m = m;
             cd->lb = -INFINITY;
-            if (n_coarse) {
-                obstacle o = {kind[m], par + TC_PAR * m};
-                cd->lb = rotated_bound(&o, &cfg[k], n_coarse, pts, f, &upper);
+            if (!n_coarse) continue;
+            long a = anchor[m];
+            if (a >= 0) {
+                double implied = cand[m * P + a].lb - drift(&cfg[a], phi[a], &cfg[k], phi[k]);
+                if (implied > upper + margin) {
+                    cd->lb = implied;
+                    continue;
+                }
             }
+            if (!have_pts) { /* the coarse samples' points once per configuration, for every obstacle */
+                rotated_points(&cfg[k], n_coarse, pts);
+                have_pts = 1;
+            }
+            obstacle o = {kind[m], par + TC_PAR * m};
+            cd->lb = rotated_bound(&o, &cfg[k], n_coarse, pts, f, &upper);
+            anchor[m] = k;
         }
     }
     qsort(cand, (size_t)n_cand, sizeof *cand, by_bound);
@@ -414,7 +452,15 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
     free(jbuf);
     free(pts);
     free(fpts);
+    free(anchor);
     return 0;
+}
+
+/* drift() of configuration 1 from configuration 0 of the caller's two-element arrays (for tests). */
+double softarm_tube_drift(const double *bx, const double *by, const double *kappa, const double *phi,
+                          const double *l) {
+    config a = config_at(0, bx, by, kappa, phi, l), b = config_at(1, bx, by, kappa, phi, l);
+    return drift(&a, phi[0], &b, phi[1]);
 }
 
 /* The lower bound softarm_tube_closest proves for each of P configurations over one obstacle

@@ -315,7 +315,7 @@ def recorded_phi(rec: Any) -> np.ndarray:
     return np.arctan2(b[:, -1, 1] - b[:, 0, 1], b[:, -1, 0] - b[:, 0, 0])
 
 
-def tube_contact(rec: Any, obstacles: Sequence[Any], r: float, dt: float) -> TubeContact | None:
+def tube_contact(rec: Any, obstacles: Sequence[Any], r: float, dt: float, hint: int | None = None) -> TubeContact | None:
     """Exact whole-arm closest approach of a recording, vectorised over all samples and obstacles.
 
     Uses :func:`softarm_fmu.world.clearance.tube_closest` on the recorded
@@ -324,7 +324,8 @@ def tube_contact(rec: Any, obstacles: Sequence[Any], r: float, dt: float) -> Tub
     the obstacles, exact for spheres and within ``1e-10`` m for plates and boxes (the
     kernel's refinement) -- the minimum of :func:`~softarm_fmu.world.clearance.tube_clearances`
     over the run, refined only at the samples that can hold it.  ``None`` without obstacles
-    or samples.
+    or samples.  ``hint``: the sample whose backbone came closest, if known (the search starts
+    there; the result is the same without it).
     """
     if not obstacles or rec.n == 0:
         return None
@@ -333,7 +334,7 @@ def tube_contact(rec: Any, obstacles: Sequence[Any], r: float, dt: float) -> Tub
     q = np.asarray(rec.q, dtype=float)
     L = np.asarray(rec.length, dtype=float)
     dmin, k, m, s = tube_closest(q[:, 0], q[:, 1], np.asarray(rec.kappa, dtype=float), recorded_phi(rec), L,
-                                 list(obstacles), float(r))
+                                 list(obstacles), float(r), hint=hint)
     sigma = s / float(L[k]) if L[k] > 0 else 0.0
     part = "none" if dmin >= 0.0 else ("tip" if sigma >= 1.0 - 1e-9 else "body")
     return TubeContact(dmin, part, s, sigma, float(k * dt), int(m))
@@ -516,7 +517,9 @@ def compute_metrics(
             if np.any(near):
                 mean_kappa_near = float(np.mean(np.asarray(rec.kappa)[near]))
     collision = bool((tip_clear is not None and tip_clear < 0) or (body_clear is not None and body_clear < 0))
-    tube = tube_contact(rec, obstacles, r, dt) if obstacles and n else None
+    # the sample whose backbone came closest: where the tube's search starts
+    hint = int(np.argmin(d_body)) // max(1, int(np.size(d_body)) // n) if distances is not None and n else None
+    tube = tube_contact(rec, obstacles, r, dt, hint) if obstacles and n else None
     if tube is not None and tube.min_clearance < 0.0:
         collision = True
 

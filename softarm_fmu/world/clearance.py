@@ -632,7 +632,7 @@ _CLOSEST_MARGIN = 1e-12
 
 def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike, l: ArrayLike,
                  obstacles: Sequence[Obstacle], r: float, *, n_samples: int = 33, n_brackets: int = 2,
-                 tol: float = 1e-10, kernel: str = "auto") -> tuple[float, int, int, float]:
+                 tol: float = 1e-10, kernel: str = "auto", hint: int | None = None) -> tuple[float, int, int, float]:
     """The tube's closest approach over every configuration and obstacle, refined only where it can be.
 
     The same values as the minimum of :func:`tube_clearances` over all configurations and
@@ -650,6 +650,10 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
     of the configurations' lower bounds) where it can be built, else with numpy; ``"numpy"``
     always with numpy; ``"c"`` with the kernel or a :class:`~softarm_fmu.errors.BuildError`.
     Other obstacle classes are always computed with numpy.
+
+    ``hint``: a configuration (flat index) that is probably the closest, e.g. the one whose
+    recorded backbone comes nearest; the kernel samples it first, so that the others' bounds
+    can exclude them from the start.  Any value, or none, gives the same result.
 
     Returns
     -------
@@ -679,7 +683,7 @@ def tube_closest(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
     fn = _kernel(obstacles, kernel)
     if fn is not None:
         return _tube_closest_kernel(fn, bx_, by_, k_, p_, l_, obstacles, float(r), n_samples, n_coarse,
-                                    n_brackets, tol)
+                                    n_brackets, tol, -1 if hint is None else int(hint))
     d = np.full((P, M), np.inf)
     s = np.zeros((P, M))
     upper = np.inf
@@ -737,7 +741,7 @@ def _kernel(obstacles: Sequence[Obstacle], kernel: str) -> Any:
 
 def _tube_closest_kernel(fn: Any, bx: Floats, by: Floats, kappa: Floats, phi: Floats, l: Floats,
                          obstacles: Sequence[Obstacle], r: float, n_samples: int, n_coarse: int,
-                         n_brackets: int, tol: float) -> tuple[float, int, int, float]:
+                         n_brackets: int, tol: float, hint: int = -1) -> tuple[float, int, int, float]:
     """:func:`tube_closest` with the spheres in numpy and the rest in the compiled kernel: the
     smallest ``distance - r``, first in (configuration, obstacle) order among equal ones."""
     from . import tube_kernel
@@ -756,7 +760,7 @@ def _tube_closest_kernel(fn: Any, bx: Floats, by: Floats, kappa: Floats, phi: Fl
         else:
             others.append(m)
     vo, ko, so = tube_kernel.closest(fn, bx, by, kappa, phi, l, [obstacles[m] for m in others], r, upper,
-                                     n_samples, n_coarse, n_brackets, tol, _CLOSEST_MARGIN)
+                                     n_samples, n_coarse, n_brackets, tol, _CLOSEST_MARGIN, hint)
     v[others], k[others], s[others] = vo, ko, so
     best = -1
     for m in range(M):  # the smallest value; among equal ones the first configuration, then obstacle

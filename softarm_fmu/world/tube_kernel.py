@@ -10,6 +10,11 @@ whole-array passes cannot; on the bench's recordings that is about 5 times faste
 run).  Its bounds (:func:`lower_bounds`) take the tighter of the 1-Lipschitz one and one from the
 convexity of the distance (tangent planes at the sampled points, the arc's departure from its
 tangent line bounded by its curvature); only which configurations are excluded depends on them.
+A configuration whose arc strays from an already bounded one's by less than that bound's excess
+over the best value found (:func:`drift`: base, curvature, plane and length changes) is excluded
+without samples at all, and a hinted configuration (the one whose recorded backbone came
+closest) is sampled first, so that the best value is low from the start: on the bench's
+recordings that halves the kernel's time again (0.39 -> 0.21 ms a call), with the same values.
 
 The shared library is compiled on first use by :func:`softarm_fmu.kernel_build.build`
 (``-O2 -ffp-contract=off``: no fused multiply-add, so the rounding is numpy's) into
@@ -30,7 +35,8 @@ import numpy as np
 from ..errors import BuildError, ParameterError
 from ..kernel_build import build, kernel_source
 
-__all__ = ["KIND_BOX", "KIND_RECT", "NAME", "PAR", "closest", "library", "lower_bounds", "source_path", "status"]
+__all__ = ["KIND_BOX", "KIND_RECT", "NAME", "PAR", "closest", "drift", "library", "lower_bounds", "source_path",
+           "status"]
 
 #: The kernel's name: ``fmu_src/kernels/tube_closest.c`` (built by :func:`softarm_fmu.kernel_build.build`).
 NAME = "tube_closest"
@@ -62,11 +68,16 @@ def library() -> Any:
         return None
     fn.restype = ctypes.c_int
     fn.argtypes = [ctypes.c_long, _D, _D, _D, _D, _D, ctypes.c_long, _I, _D, ctypes.c_double, ctypes.c_double,
-                   ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, _D, _L, _D]
+                   ctypes.c_long, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, _D, _L,
+                   _D]
     bounds.restype = ctypes.c_int
     bounds.argtypes = [ctypes.c_long, _D, _D, _D, _D, _D, ctypes.c_int, _D, ctypes.c_int, _D]
+    drift = lib.softarm_tube_drift
+    drift.restype = ctypes.c_double
+    drift.argtypes = [_D] * 5
     _status["reason"] = f"loaded {path}"
     _status["bounds"] = bounds
+    _status["drift"] = drift
     return fn
 
 
@@ -96,6 +107,22 @@ def lower_bounds(bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.ndar
     return out
 
 
+def drift(a: tuple[float, float, float, float, float], b: tuple[float, float, float, float, float]) -> float:
+    """How far the arc of configuration ``b = (bx, by, kappa, phi, l)`` strays from that of ``a``: every
+    point of b's arc is within it of a point of a's arc, the bound by which the kernel excludes a
+    configuration from another's coarse bound without sampling it (for tests).
+
+    Raises
+    ------
+    BuildError
+        Where the kernel is not available (:func:`status`).
+    """
+    if library() is None:
+        raise BuildError(f"the tube kernel is not available: {status()}")
+    cols = [np.ascontiguousarray([float(x), float(y)]) for x, y in zip(a, b)]
+    return float(_status["drift"](*(c.ctypes.data_as(_D) for c in cols)))
+
+
 def status() -> str:
     """``"loaded <path>"``, or why the kernel is not available (after :func:`library` was called)."""
     library()
@@ -123,11 +150,13 @@ def obstacle_parameters(obstacles: list[Any]) -> tuple[np.ndarray, np.ndarray]:
 
 def closest(fn: Any, bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.ndarray, l: np.ndarray,
             obstacles: list[Any], r: float, upper: float, n_samples: int, n_coarse: int, n_brackets: int,
-            tol: float, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            tol: float, margin: float, hint: int = -1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per obstacle, the smallest ``distance - r`` over the configurations that can hold the
     minimum (``inf`` where none can), its configuration (first among equal; -1) and arc length.
 
-    ``upper``: a value the minimum distance is known not to exceed (``inf``: none).
+    ``upper``: a value the minimum distance is known not to exceed (``inf``: none).  ``hint``: a
+    configuration to sample first, a guess of the closest (-1: none); the result does not depend
+    on it, only how soon the others can be excluded.
     """
     kind, par = obstacle_parameters(obstacles)
     M = len(obstacles)
@@ -135,7 +164,7 @@ def closest(fn: Any, bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.
     v, s = np.empty(M), np.empty(M)
     k = np.empty(M, dtype=np.int_ if ctypes.sizeof(ctypes.c_long) == 8 else np.int32)
     rc = fn(len(cfg[0]), *(a.ctypes.data_as(_D) for a in cfg), M, kind.ctypes.data_as(_I),
-            par.ctypes.data_as(_D), float(r), float(upper), int(n_samples), int(n_coarse), int(n_brackets),
+            par.ctypes.data_as(_D), float(r), float(upper), int(hint), int(n_samples), int(n_coarse), int(n_brackets),
             float(tol), float(margin), v.ctypes.data_as(_D), k.ctypes.data_as(_L), s.ctypes.data_as(_D))
     if rc != 0:
         raise MemoryError(f"the tube kernel could not allocate its work arrays for {len(cfg[0])} x {M} configurations")
