@@ -116,3 +116,23 @@ def test_without_numpys_random_library_python_draws_and_says_why(monkeypatch, tm
         assert _scene(E.generate(9, "paper")) == _scene(E.generate(9, "paper", compiled=False))
     finally:
         env_kernel.library.cache_clear()
+
+
+def test_a_library_that_draws_otherwise_is_not_used(monkeypatch) -> None:
+    """The load-time probe compares the kernel's draws with the Generator's: when they differ (here
+    the Generator numpy draws from is one step ahead), the kernel is not used and Python draws."""
+    def ahead() -> tuple:
+        a, b = np.random.default_rng(1), np.random.default_rng(1)
+        b.random()
+        return a, b
+
+    env_kernel.library.cache_clear()
+    monkeypatch.setattr(env_kernel, "_probe_generators", ahead)
+    try:
+        assert env_kernel.library() is None
+        assert "does not draw as numpy.random.Generator" in env_kernel.status()
+        assert _scene(E.generate(2, "body")) == _scene(E.generate(2, "body", compiled=False))
+    finally:
+        monkeypatch.undo()
+        env_kernel.library.cache_clear()
+    assert env_kernel.library() is not None

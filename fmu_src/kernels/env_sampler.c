@@ -477,3 +477,16 @@ int softarm_env_sample(void *bitgen, int family, const double *spec, int spec_do
 
 /* The number of doubles of the spec this kernel reads (checked by the caller's packing). */
 int softarm_env_spec_doubles(void) { return SPEC_DOUBLES; }
+
+/* n rounds of the draws the sampler makes -- Generator.random(), .normal(0, 0.02), .integers(1, 4),
+ * .integers(9), .integers(1) -- into out (5 n), for the caller to compare with numpy's. */
+void softarm_env_probe(void *bitgen, int n, double *out) {
+    ctx c = {(bitgen_t *)bitgen, 0, 0, 0, {0.0, 0.0, 0.0}, 0.0, {{0.0}}};
+    for (int i = 0; i < n; ++i) {
+        out[5 * i] = random_standard_uniform(c.bg);
+        out[5 * i + 1] = random_normal(c.bg, 0.0, 0.02);
+        out[5 * i + 2] = (double)integers(&c, 1, 4);
+        out[5 * i + 3] = (double)integers(&c, 0, 9);
+        out[5 * i + 4] = (double)integers(&c, 0, 1);
+    }
+}

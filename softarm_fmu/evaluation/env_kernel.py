@@ -5,7 +5,8 @@
 ``clutter``) on the caller's :class:`numpy.random.Generator`, drawing through numpy's own C
 random library (``numpy/random/lib/libnpyrandom.a``, the functions ``Generator.random``,
 ``.normal`` and ``.integers`` call, on the generator's ``bitgen_t``), so every number is drawn
-in numpy's order and is numpy's.  Its draws repeat the Python operations on each number in
+in numpy's order and is numpy's; a probe of those draws against the Generator's, when the
+library is loaded, keeps a numpy whose Generator calls them differently from being used.  Its draws repeat the Python operations on each number in
 the same order, its rules decide as the Python rules do (the gap test's shortcuts are sound
 bounds either way; the exact gap is numpy's arithmetic, ``obstacle_geometry.h``), and the
 obstacles are then built in Python from the drawn numbers: the scenes are byte-identical to
@@ -67,9 +68,36 @@ def library() -> Any:
     fn.restype = I
     fn.argtypes = [P, I, P, I, P, I, P, P, I, I, P, P, P, P]
     n_spec.restype = I
+    if not _draws_as_numpy(lib):
+        _status["reason"] = (f"numpy's C random library ({lib_a}) does not draw as numpy.random.Generator "
+                             f"{np.__version__} does here: the environments are drawn in Python")
+        return None
     _status["reason"] = f"loaded {path}"
     _status["spec_doubles"] = int(n_spec())
     return fn
+
+
+#: Rounds of :func:`_draws_as_numpy`'s probe.
+PROBE_ROUNDS = 64
+
+
+def _probe_generators() -> tuple[np.random.Generator, np.random.Generator]:
+    """Two generators in the same state: one drawn from by the kernel, one by numpy."""
+    return np.random.default_rng(20261222), np.random.default_rng(20261222)
+
+
+def _draws_as_numpy(lib: Any) -> bool:
+    """Whether the kernel's draws through numpy's C library are the Generator's: ``PROBE_ROUNDS``
+    rounds of each kind of draw the sampler makes, from two generators of one seed."""
+    probe = lib.softarm_env_probe
+    probe.restype = None
+    probe.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+    out = np.empty(5 * PROBE_ROUNDS)
+    a, b = _probe_generators()
+    probe(a.bit_generator.ctypes.bit_generator.value, PROBE_ROUNDS, out.ctypes.data)
+    want = [v for _ in range(PROBE_ROUNDS) for v in (b.random(), b.normal(0.0, 0.02), float(b.integers(1, 4)),
+                                                    float(b.integers(9)), float(b.integers(1)))]
+    return out.tolist() == want and a.random() == b.random()
 
 
 def status() -> str:
