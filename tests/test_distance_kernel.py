@@ -19,6 +19,7 @@ from softarm_fmu.studies import bench
 from softarm_fmu.world import distance_kernel
 from softarm_fmu.world.obstacles import Box, Rectangle, Sphere
 from test_bench import _fake_outcome
+from test_tube_kernel import random_plate
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -37,11 +38,7 @@ def _obstacles(seed: int) -> list:
         if k == 0:
             obs.append(Sphere(c, float(rng.uniform(0.01, 0.04))))
         elif k == 1:
-            u = rng.normal(size=3)
-            u /= np.linalg.norm(u)
-            v = np.cross(u, rng.normal(size=3))
-            v /= np.linalg.norm(v)
-            obs.append(Rectangle(c, u, v, rng.uniform(0.02, 0.12, 2)))
+            obs.append(random_plate(rng, c, 0.02, 0.12))
         else:
             obs.append(Box(c, rng.uniform(0.01, 0.08, 3)))
     return obs

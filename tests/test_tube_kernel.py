@@ -53,6 +53,15 @@ def _smooth(T: int, seed: int) -> tuple[np.ndarray, ...]:
     return drift(-0.1, 0.1), drift(-0.1, 0.1), kappa, drift(-math.pi, math.pi), np.abs(drift(0.15, 0.35))
 
 
+def random_plate(rng: np.random.Generator, c: np.ndarray, lo: float, hi: float) -> Rectangle:
+    """A plate at ``c`` in a random orientation, its sides uniform in [lo, hi]."""
+    u = rng.normal(size=3)
+    u /= np.linalg.norm(u)
+    v = np.cross(u, rng.normal(size=3))
+    v /= np.linalg.norm(v)
+    return Rectangle(c, u, v, rng.uniform(lo, hi, 2))
+
+
 def _obstacles(seed: int, spheres: bool) -> list[Obstacle]:
     """Plates and boxes (some crossing the arm's reach, so collisions occur), spheres if asked."""
     rng = np.random.default_rng(1000 + seed)
@@ -61,11 +70,7 @@ def _obstacles(seed: int, spheres: bool) -> list[Obstacle]:
         c = rng.uniform([-0.15, -0.15, 0.02], [0.15, 0.15, 0.3])
         kind = rng.integers(0, 3 if spheres else 2)
         if kind == 0:
-            u = rng.normal(size=3)
-            u /= np.linalg.norm(u)
-            v = np.cross(u, rng.normal(size=3))
-            v /= np.linalg.norm(v)
-            obs.append(Rectangle(c, u, v, rng.uniform(0.02, 0.3, 2)))
+            obs.append(random_plate(rng, c, 0.02, 0.3))
         elif kind == 1:
             obs.append(Box(c, rng.uniform(0.01, 0.12, 3)))
         else:
