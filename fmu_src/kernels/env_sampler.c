@@ -335,12 +335,10 @@ static int gap_at_least(const obst *a, const obst *b, double min_gap, double sla
     return d >= 0 ? d : obstacle_gap(a, b) >= min_gap;
 }
 
-/* _placed: _crowded, then _fits */
+/* _placed (_crowded, then _fits): every rule must hold, so _crowded's early centres test, which
+ * gap_at_least makes too, is not repeated */
 static int fits(ctx *c, const obst *o, const obst *placed, int n_placed) {
     const spec_t *sp = c->sp;
-    for (int j = 0; j < n_placed; ++j)
-        if (gap_by_centres(o, &placed[j], sp->min_gap, sp->gap_slack) == 0)
-            return 0;
     for (int j = 0; j < n_placed; ++j)
         if (!gap_at_least(o, &placed[j], sp->min_gap, sp->gap_slack))
             return 0;

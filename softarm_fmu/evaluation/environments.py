@@ -769,7 +769,7 @@ def _draw_compiled(rng: np.random.Generator, sp: Any, tip0: np.ndarray, body0: n
 
     family = "paper" if isinstance(sp, PaperSpec) else ("body" if isinstance(sp, BodySpec) else "clutter")
     out = env_kernel.sample(rng, sp, family, tuple(getattr(sp, "kinds", ())), tip0, body0, r, all_kinds=ALL_KINDS,
-                            family_kinds=PaperSpec().kinds if family == "paper" else ALL_KINDS,
+                            family_kinds=PaperSpec.kinds if family == "paper" else ALL_KINDS,
                             goal_margin=GOAL_MARGIN, sensor_range=SENSOR_RANGE, gap_slack=GAP_SLACK,
                             max_tries=MAX_TRIES, obstacle_tries=OBSTACLE_TRIES)
     if out is None:

@@ -367,8 +367,9 @@ def obstacle_clearances(rec: Any, obstacles: Sequence[Any], r: float) -> tuple[n
     x = np.asarray(rec.x_tip, dtype=float)
     body = np.asarray(rec.body, dtype=float)
     M, n = len(obstacles), len(x)
-    d_tip = distance_kernel.signed_distances(obstacles, x)
-    d_body = distance_kernel.signed_distances(obstacles, body, r) if d_tip is not None else None
+    packed = distance_kernel.obstacle_parameters(obstacles)
+    d_tip = distance_kernel.signed_distances(obstacles, x, packed=packed) if packed is not None else None
+    d_body = distance_kernel.signed_distances(obstacles, body, r, packed=packed) if d_tip is not None else None
     if d_tip is not None and d_body is not None:  # compiled, the same numbers
         return d_tip, d_body.reshape((M,) + body.shape[:2])
     d_tip = np.empty((M, n))
@@ -518,7 +519,7 @@ def compute_metrics(
                 mean_kappa_near = float(np.mean(np.asarray(rec.kappa)[near]))
     collision = bool((tip_clear is not None and tip_clear < 0) or (body_clear is not None and body_clear < 0))
     # the sample whose backbone came closest: where the tube's search starts
-    hint = int(np.argmin(d_body)) // max(1, int(np.size(d_body)) // n) if distances is not None and n else None
+    hint = int(np.unravel_index(np.argmin(d_body), np.shape(d_body))[0]) if distances is not None and n else None
     tube = tube_contact(rec, obstacles, r, dt, hint) if obstacles and n else None
     if tube is not None and tube.min_clearance < 0.0:
         collision = True

@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import BuildError
 from ..kernel_build import build, kernel_source
 
-__all__ = ["KIND_BOX", "KIND_RECT", "KIND_SPHERE", "NAME", "PAR", "library", "obstacle_parameters",
+__all__ = ["KIND_BOX", "KIND_RECT", "KIND_SPHERE", "NAME", "PAR", "library", "obstacle_parameters", "pack",
            "path_segments", "signed_distances", "status"]
 
 #: The kernel's name: ``fmu_src/kernels/obstacle_distance.c``.
@@ -68,29 +68,45 @@ def status() -> str:
     return _status.get("reason", "not loaded")
 
 
-def obstacle_parameters(obstacles: Sequence[Any]) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(kind (M,) int32, par (M, PAR))`` as the kernel reads them, or ``None`` unless every
-    obstacle is exactly a Sphere, a Rectangle or a Box (a subclass may compute otherwise)."""
+def pack(obstacles: Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:
+    """``(kind (M,) int32, par (M, PAR))`` of spheres, rectangles and boxes (or instances of their
+    subclasses) as the C kernels read them (``obstacle_geometry.h``; the tube kernel's rectangles
+    and boxes the same way).
+
+    Raises
+    ------
+    TypeError
+        For an obstacle of another class.
+    """
     from .obstacles import Box, Rectangle, Sphere
 
     kind = np.empty(len(obstacles), dtype=np.int32)
     par = np.zeros((len(obstacles), PAR))
     for m, ob in enumerate(obstacles):
-        t = type(ob)
-        if t is Sphere:
+        if isinstance(ob, Sphere):
             kind[m] = KIND_SPHERE
             par[m, :4] = [*ob._c, ob.radius]
-        elif t is Rectangle:
+        elif isinstance(ob, Rectangle):
             kind[m] = KIND_RECT
             par[m, :9] = ob._cuv
             par[m, 9:12] = ob.normal
             par[m, 12:] = ob._h
-        elif t is Box:
+        elif isinstance(ob, Box):
             kind[m] = KIND_BOX
             par[m, :6] = ob._ch
         else:
-            return None
+            raise TypeError(f"the kernels take spheres, rectangles and boxes, not {type(ob).__name__}")
     return kind, par
+
+
+def obstacle_parameters(obstacles: Sequence[Any]) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`pack` of the obstacles, or ``None`` unless every one is exactly a Sphere, a Rectangle
+    or a Box (a subclass may compute its distance otherwise)."""
+    from .obstacles import Box, Rectangle, Sphere
+
+    if not all(type(ob) in (Sphere, Rectangle, Box) for ob in obstacles):
+        return None
+    return pack(obstacles)
 
 
 def _finite(a: np.ndarray) -> np.ndarray | None:
@@ -98,7 +114,8 @@ def _finite(a: np.ndarray) -> np.ndarray | None:
     return a if np.isfinite(a).all() else None
 
 
-def signed_distances(obstacles: Sequence[Any], points: np.ndarray, sub: float = 0.0) -> np.ndarray | None:
+def signed_distances(obstacles: Sequence[Any], points: np.ndarray, sub: float = 0.0,
+                     packed: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray | None:
     """``[ob.signed_distance(points) - sub for ob in obstacles]`` as one ``(M, N)`` array, the same
     numbers; ``None`` where the kernel does not apply or is not available.
 
@@ -108,9 +125,11 @@ def signed_distances(obstacles: Sequence[Any], points: np.ndarray, sub: float = 
     points : array_like, shape (N, 3)
     sub : float
         Subtracted from every distance (the arm's radius for the backbone).
+    packed : (kind, par), optional
+        :func:`obstacle_parameters` of ``obstacles``, if the caller has it.
     """
     lib = library()
-    kp = obstacle_parameters(obstacles) if lib is not None else None
+    kp = (packed if packed is not None else obstacle_parameters(obstacles)) if lib is not None else None
     pts = _finite(np.asarray(points, dtype=float).reshape(-1, 3)) if kp is not None else None
     if pts is None or kp is None:
         return None

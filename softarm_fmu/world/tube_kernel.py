@@ -130,22 +130,16 @@ def status() -> str:
 
 
 def obstacle_parameters(obstacles: list[Any]) -> tuple[np.ndarray, np.ndarray]:
-    """``(kind (M,) int32, par (M, PAR))`` of rectangles and boxes, as the kernel reads them."""
+    """``(kind (M,) int32, par (M, PAR))`` of rectangles and boxes, as the kernel reads them: the
+    packing of :func:`softarm_fmu.world.distance_kernel.pack` (``TC_PAR`` = ``OD_PAR``, the same
+    kind codes)."""
+    from .distance_kernel import pack
     from .obstacles import Box, Rectangle
 
-    kind = np.empty(len(obstacles), dtype=np.int32)
-    par = np.zeros((len(obstacles), PAR))
-    for m, ob in enumerate(obstacles):
-        if isinstance(ob, Rectangle):
-            kind[m] = KIND_RECT
-            par[m, :12] = [*ob.center, *ob.u, *ob.v, *ob.normal]
-            par[m, 12:] = 0.5 * float(ob.size[0]), 0.5 * float(ob.size[1])
-        elif isinstance(ob, Box):
-            kind[m] = KIND_BOX
-            par[m, :6] = [*ob.center, *(0.5 * float(v) for v in ob.size)]
-        else:
+    for ob in obstacles:
+        if not isinstance(ob, (Rectangle, Box)):
             raise TypeError(f"the tube kernel takes rectangles and boxes, not {type(ob).__name__}")
-    return kind, par
+    return pack(obstacles)
 
 
 def closest(fn: Any, bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.ndarray, l: np.ndarray,
