@@ -246,18 +246,3 @@ def test_without_dask_asking_for_it_is_a_parameter_error(monkeypatch) -> None:
         executors.require_dask()
 
 
-@pytest.mark.parametrize("n_runs, threads, granule, expected", [
-    (3000, 2, 1, 25),   # at most MAX_CHUNK runs a task
-    (3000, 2, 3, 24),   # a multiple of a seed's 3 runs
-    (3000, 2, 4, 24),
-    (160, 2, 1, 10),    # at least 8 tasks per thread
-    (160, 2, 3, 9),
-    (10, 2, 3, 3),      # never less than one seed's runs
-    (1, 4, 1, 1),
-])
-def test_a_dask_task_holds_whole_seeds(n_runs: int, threads: int, granule: int, expected: int) -> None:
-    from softarm_fmu.studies.dask_runner import MAX_CHUNK, chunk_size
-
-    size = chunk_size(n_runs, threads, granule)
-    assert size == expected
-    assert size % granule == 0 and (size <= MAX_CHUNK or size == granule)

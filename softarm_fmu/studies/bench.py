@@ -708,7 +708,7 @@ def run_bench(seeds: Iterable[int], fmu: str | Path, params: Sequence[str] = (),
     # through dask.distributed) always, in a pool when there are enough seeds to keep it busy
     chunk = per_seed if dask is not None or len(tasks) >= 4 * n_w * per_seed else 1
     rows = run_tasks(run_one, tasks, fmu, params, init=_init_worker, error_row=bench_error_row, workers=n_w,
-                     dask=dask, progress=progress, desc=f"bench ({distribution})", chunksize=chunk,
+                     dask=dask, progress=progress, desc=f"bench ({distribution})", granule=chunk,
                      files=() if nav_path is None else (nav_path,))
     rows.sort(key=key)
     return rows

@@ -3,7 +3,7 @@
 Client side: :func:`run_dask` connects (a LocalCluster on the loopback interface, an
 existing scheduler, or a given client), registers an :class:`FMUPlugin` that carries
 the bytes of the ``.fmu`` files (the plant's, and the controller's of ``--engine c``),
-submits the runs in chunks (:func:`chunk_size`: a few dozen runs per Dask task,
+submits the runs in chunks (:func:`~softarm_fmu.studies.executors.chunk_size`: a few dozen runs per Dask task,
 ``retries``), and collects the rows with ``as_completed``.  Worker side: the plugin writes
 each file's bytes to a temporary file of the worker process once (also on a worker started
 later, e.g. after one died); each
@@ -27,9 +27,9 @@ from typing import Any, Callable, Sequence
 from distributed import Client, WorkerPlugin, as_completed
 
 from ..errors import ParameterError
-from .executors import DaskOptions, ErrorRowFn, InitFn, TaskFn, _bar, _ensure_init, call_task
+from .executors import DaskOptions, ErrorRowFn, InitFn, TaskFn, _bar, _ensure_init, call_task, chunk_size
 
-__all__ = ["FMUPlugin", "run_dask", "worker_fmu_files", "chunk_size", "MAX_CHUNK"]
+__all__ = ["FMUPlugin", "run_dask", "worker_fmu_files"]
 
 #: Per worker process: FMU digest -> local path of its bytes written once.
 _FMU_FILES: dict[str, str] = {}
@@ -91,24 +91,6 @@ def _dask_call(fn: TaskFn, init: InitFn | None, error_row: ErrorRowFn, digests: 
     return out
 
 
-#: Most runs in one Dask task.
-MAX_CHUNK = 25
-
-
-def chunk_size(n_runs: int, n_threads: int, granule: int = 1) -> int:
-    """Runs per Dask task: at least 8 tasks per worker thread, at most :data:`MAX_CHUNK` runs,
-    and a multiple of ``granule`` (at least one granule: e.g. a seed's runs, which share one
-    generated environment in the process that runs them, as the pool hands them out).
-
-    One task per run leaves the scheduler (in the client's process on a LocalCluster) and
-    each worker's communication thread, which shares the worker's GIL with the runs, a
-    per-run cost that is not small next to a 40 ms run; measured on 2 CPUs, 1000 paper
-    seeds: 44 % of the serial steps/s per worker with one run per task.
-    """
-    g = max(1, int(granule))
-    return max(g, min(MAX_CHUNK, n_runs // (8 * max(1, n_threads))) // g * g)
-
-
 #: Settings of the LocalCluster ``--dask`` starts (an existing cluster keeps its own): no
 #: statistical profiler (it samples every thread's stack every 10 ms, taking the GIL from the
 #: runs, which are pure Python between the FMI calls) and a slower event-loop tick and system
@@ -163,7 +145,7 @@ def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], in
              granule: int = 1) -> list[dict]:
     """Run every task on the cluster of ``opts``; the rows in task order (see the module docstring).
     ``files``: further FMUs shipped with ``fmu`` (see :func:`~softarm_fmu.studies.executors.run_tasks`);
-    ``granule``: a Dask task's runs are a multiple of it (:func:`chunk_size`)."""
+    ``granule``: a Dask task's runs are a multiple of it (:func:`~softarm_fmu.studies.executors.chunk_size`)."""
     plugin = FMUPlugin([(Path(f).read_bytes(), Path(f).name) for f in (fmu, *files)])
     label = str(Path(fmu).resolve())
     cluster = client = None

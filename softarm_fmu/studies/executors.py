@@ -40,6 +40,7 @@ __all__ = [
     "DaskOptions",
     "call_task",
     "dask_available",
+    "chunk_size",
     "error_message",
     "require_dask",
     "run_tasks",
@@ -95,6 +96,27 @@ class DaskOptions:
             raise ParameterError(f"retries = {self.retries!r}: expected an integer >= 0")
         if self.scheduler is not None and "://" not in str(self.scheduler):
             raise ParameterError(f"--scheduler {self.scheduler!r}: expected an address like tcp://HOST:PORT")
+
+
+#: Most runs handed out at a time (one Dask task, one pool chunk).
+MAX_CHUNK = 25
+
+
+def chunk_size(n_runs: int, n_workers: int, granule: int = 1) -> int:
+    """Runs handed out at a time, by a pool to one process and by Dask as one task: at least
+    8 chunks per worker, at most :data:`MAX_CHUNK` runs, and a multiple of ``granule`` (at
+    least one granule: e.g. a seed's runs, which share one generated environment in the
+    process that runs them).
+
+    Each chunk costs the executor a round trip: measured on 2 CPUs, 1000 paper seeds, about
+    1 ms a chunk in a pool of 2 (its processes wait for the parent, which shares the CPUs
+    with them), 0.5 s of an 8 s C-engine bench with a seed's 3 runs a chunk, 0.05 s with 30;
+    on Dask, where the scheduler and each worker's communication thread take their share,
+    44 % of the serial steps/s per worker with one run a task.  At most 25 runs keeps the
+    last chunks short, so that no worker waits long for the others at the end.
+    """
+    g = max(1, int(granule))
+    return max(g, min(MAX_CHUNK, n_runs // (8 * max(1, n_workers))) // g * g)
 
 
 # --------------------------------------------------------------------------- worker side
@@ -157,7 +179,7 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
               init: InitFn | None, error_row: ErrorRowFn, workers: int = 1,
               dask: DaskOptions | None = None, progress: bool = True, desc: str = "runs",
               on_row: Callable[[int, dict], None] | None = None,
-              files: Sequence[str | Path] = (), chunksize: int = 1) -> list[dict]:
+              files: Sequence[str | Path] = (), granule: int = 1) -> list[dict]:
     """Run ``fn`` on every task and return the rows in task order.
 
     Parameters
@@ -178,9 +200,10 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
         ignore SIGINT: Ctrl-C in this process terminates them and propagates (as
         ``KeyboardInterrupt``, or :class:`~softarm_fmu.errors.RunInterrupted` from a serial
         run); each removes the FMUs it extracted when it ends.
-    chunksize : int
-        Tasks handed to a pool process at a time (e.g. a seed's runs, which share one
-        generated environment there); on Dask a task's runs are a multiple of it.
+    granule : int
+        The tasks go out in chunks of :func:`chunk_size` tasks, a multiple of ``granule``
+        (e.g. a seed's runs, which share one generated environment in the process that runs
+        them), to a pool process at a time or as one Dask task.
     dask : DaskOptions, optional
         Run through ``dask.distributed`` instead.
     on_row : callable, optional
@@ -194,7 +217,7 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
         from .dask_runner import run_dask
 
         return run_dask(fn, tasks, fmu, params, init, error_row, dask, progress, desc, on_row, files=files,
-                        granule=chunksize)
+                        granule=granule)
     rows: list[dict | None] = [None] * len(tasks)
     bar = _bar(progress, len(tasks), desc)
     try:
@@ -214,7 +237,7 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
             initargs = (init, str(fmu), list(params), [str(f) for f in files])
             pool = ctx.Pool(workers, initializer=_pool_init, initargs=initargs)
             try:
-                for i, row in pool.imap_unordered(_pool_call, items, chunksize=max(1, int(chunksize))):
+                for i, row in pool.imap_unordered(_pool_call, items, chunksize=chunk_size(len(items), workers, granule)):
                     rows[i] = row
                     if on_row is not None:
                         on_row(i, row)
