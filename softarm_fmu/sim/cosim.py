@@ -131,7 +131,7 @@ class Recording:
     @staticmethod
     def nbytes(n_samples: int, shapes: Mapping[str, tuple[int, ...]]) -> int:
         """Bytes a recording of ``n_samples`` rows of these channel shapes needs (plus ``t``)."""
-        per = 1 + sum(int(np.prod(s)) if s else 1 for s in shapes.values())
+        per = 1 + sum(math.prod(s) for s in shapes.values())  # 1 for a scalar's shape ()
         return int(n_samples) * per * 8
 
     @classmethod

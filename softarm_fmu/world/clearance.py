@@ -134,16 +134,18 @@ class Clearance:
 
 def _configs(bx: ArrayLike, by: ArrayLike, kappa: ArrayLike, phi: ArrayLike,
              l: ArrayLike) -> tuple[tuple[int, ...], list[Floats]]:
-    arrs = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (bx, by, kappa, phi, l)))
-    for name, a in zip(("bx", "by", "kappa", "phi", "l"), arrs):
-        if not np.all(np.isfinite(a)):
-            raise ParameterError(f"{name} must be finite, got {a!r}")
-    if np.any(arrs[2] < 0):
+    arrs = [np.asarray(a, dtype=float) for a in (bx, by, kappa, phi, l)]
+    if any(a.shape != arrs[0].shape for a in arrs[1:]):
+        arrs = np.broadcast_arrays(*arrs)
+    flat = np.stack(arrs).reshape(5, -1)  # one check of all five, the names only on failure
+    if not np.isfinite(flat).all():
+        name, a = next((n, a) for n, a in zip(("bx", "by", "kappa", "phi", "l"), arrs) if not np.all(np.isfinite(a)))
+        raise ParameterError(f"{name} must be finite, got {a!r}")
+    if (flat[2] < 0).any():
         raise ParameterError(f"kappa must be >= 0, got min {arrs[2].min()!r}")
-    if np.any(arrs[4] < 0):
+    if (flat[4] < 0).any():
         raise ParameterError(f"l must be >= 0, got min {arrs[4].min()!r}")
-    shape = arrs[0].shape
-    return shape, [a.reshape(-1) for a in arrs]
+    return arrs[0].shape, list(flat)
 
 
 def _arc_xyz(bx: Floats, by: Floats, kappa: Floats, cphi: Floats, sphi: Floats,

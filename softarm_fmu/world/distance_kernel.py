@@ -39,9 +39,8 @@ NAME = "obstacle_distance"
 #: Obstacle kinds and doubles per obstacle (``OD_SPHERE``, ``OD_RECT``, ``OD_BOX``, ``OD_PAR``).
 KIND_SPHERE, KIND_RECT, KIND_BOX, PAR = 0, 1, 2, 14
 
-_D = ctypes.POINTER(ctypes.c_double)
-_I = ctypes.POINTER(ctypes.c_int)
-_B = ctypes.POINTER(ctypes.c_ubyte)
+#: Arrays go to the kernel as their addresses (``ndarray.ctypes.data``): half the cost of ``data_as``.
+_P = ctypes.c_void_p
 _status: dict[str, Any] = {}
 
 
@@ -56,8 +55,8 @@ def library() -> Any:
         _status["reason"] = f"{type(exc).__name__}: {exc}"
         return None
     sd.restype = seg.restype = ctypes.c_int
-    sd.argtypes = [ctypes.c_long, _I, _D, ctypes.c_long, _D, ctypes.c_double, _D]
-    seg.argtypes = [ctypes.c_long, _D, ctypes.c_long, _I, _D, _D, ctypes.c_double, ctypes.c_double, _D, _B]
+    sd.argtypes = [ctypes.c_long, _P, _P, ctypes.c_long, _P, ctypes.c_double, _P]
+    seg.argtypes = [ctypes.c_long, _P, ctypes.c_long, _P, _P, _P, ctypes.c_double, ctypes.c_double, _P, _P]
     _status["reason"] = f"loaded {path}"
     return lib
 
@@ -135,8 +134,8 @@ def signed_distances(obstacles: Sequence[Any], points: np.ndarray, sub: float = 
         return None
     kind, par = kp
     out = np.empty((len(obstacles), len(pts)))
-    lib.softarm_signed_distances(len(obstacles), kind.ctypes.data_as(_I), par.ctypes.data_as(_D), len(pts),
-                                 pts.ctypes.data_as(_D), float(sub), out.ctypes.data_as(_D))
+    lib.softarm_signed_distances(len(obstacles), kind.ctypes.data, par.ctypes.data, len(pts), pts.ctypes.data,
+                                 float(sub), out.ctypes.data)
     return out
 
 
@@ -171,7 +170,6 @@ def path_segments(obstacles: Sequence[Any], x: np.ndarray, d_x: np.ndarray, touc
     M, n = len(obstacles), len(xs)
     seg_min = np.empty(M)
     touch = np.empty((M, n - 1), dtype=np.uint8)
-    lib.softarm_path_segments(n, xs.ctypes.data_as(_D), M, kind.ctypes.data_as(_I), par.ctypes.data_as(_D),
-                              d.ctypes.data_as(_D), float(touch_m), float(slack), seg_min.ctypes.data_as(_D),
-                              touch.ctypes.data_as(_B))
+    lib.softarm_path_segments(n, xs.ctypes.data, M, kind.ctypes.data, par.ctypes.data, d.ctypes.data,
+                              float(touch_m), float(slack), seg_min.ctypes.data, touch.ctypes.data)
     return seg_min, touch.view(bool)

@@ -44,8 +44,8 @@ NAME = "tube_closest"
 KIND_RECT, KIND_BOX, PAR = 1, 2, 14
 
 _D = ctypes.POINTER(ctypes.c_double)
-_I = ctypes.POINTER(ctypes.c_int)
-_L = ctypes.POINTER(ctypes.c_long)
+#: Arrays go to the search as their addresses (``ndarray.ctypes.data``): half the cost of ``data_as``.
+_P = ctypes.c_void_p
 
 _status: dict[str, Any] = {}
 
@@ -67,9 +67,9 @@ def library() -> Any:
         _status["reason"] = f"{type(exc).__name__}: {exc}"
         return None
     fn.restype = ctypes.c_int
-    fn.argtypes = [ctypes.c_long, _D, _D, _D, _D, _D, ctypes.c_long, _I, _D, ctypes.c_double, ctypes.c_double,
-                   ctypes.c_long, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, _D, _L,
-                   _D]
+    fn.argtypes = [ctypes.c_long, _P, _P, _P, _P, _P, ctypes.c_long, _P, _P, ctypes.c_double, ctypes.c_double,
+                   ctypes.c_long, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, _P, _P,
+                   _P]
     bounds.restype = ctypes.c_int
     bounds.argtypes = [ctypes.c_long, _D, _D, _D, _D, _D, ctypes.c_int, _D, ctypes.c_int, _D]
     drift = lib.softarm_tube_drift
@@ -157,9 +157,9 @@ def closest(fn: Any, bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.
     cfg = [np.ascontiguousarray(a, dtype=float) for a in (bx, by, kappa, phi, l)]
     v, s = np.empty(M), np.empty(M)
     k = np.empty(M, dtype=np.int_ if ctypes.sizeof(ctypes.c_long) == 8 else np.int32)
-    rc = fn(len(cfg[0]), *(a.ctypes.data_as(_D) for a in cfg), M, kind.ctypes.data_as(_I),
-            par.ctypes.data_as(_D), float(r), float(upper), int(hint), int(n_samples), int(n_coarse), int(n_brackets),
-            float(tol), float(margin), v.ctypes.data_as(_D), k.ctypes.data_as(_L), s.ctypes.data_as(_D))
+    rc = fn(len(cfg[0]), *(a.ctypes.data for a in cfg), M, kind.ctypes.data, par.ctypes.data, float(r),
+            float(upper), int(hint), int(n_samples), int(n_coarse), int(n_brackets), float(tol), float(margin),
+            v.ctypes.data, k.ctypes.data, s.ctypes.data)
     if rc != 0:
         raise MemoryError(f"the tube kernel could not allocate its work arrays for {len(cfg[0])} x {M} configurations")
     return v, k.astype(np.intp), s
