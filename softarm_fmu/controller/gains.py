@@ -181,4 +181,4 @@ def gains_from_overrides(overrides: Mapping[str, float | str], base: Gains = Gai
         if not math.isfinite(val):
             raise ParameterError(f"controller gain {name} must be finite, got {raw!r}")
         changes[OVERRIDE_NAMES[name]] = val
-    return replace(base, **changes)
+    return replace(base, **changes) if changes else base  # frozen: base is the same gains
