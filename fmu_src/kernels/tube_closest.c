@@ -42,6 +42,13 @@ static config config_at(long k, const double *bx, const double *by, const double
     return c;
 }
 
+/* cfg[k], its sine and cosine computed on first use (cphi NaN until then) */
+static const config *configure(config *cfg, long k, const double *bx, const double *by, const double *kappa,
+                               const double *phi, const double *l) {
+    if (isnan(cfg[k].cphi)) cfg[k] = config_at(k, bx, by, kappa, phi, l);
+    return &cfg[k];
+}
+
 static double dmax(double a, double b) { return a > b ? a : (b > a ? b : a); }
 static double dmin(double a, double b) { return a < b ? a : (b < a ? b : a); }
 
@@ -351,12 +358,13 @@ static int by_bound(const void *pa, const void *pb) {
  * in kappa is at most int_0^s t dt) + rho_a(s) |d phi| (rho_a(s) <= min(s, kappa_a s^2 / 2));
  * b's points past a's length are within their arc length of b's point there.  L, the longer
  * length, bounds s.  With a relative and an absolute slack far above the rounding of the points. */
-static double drift(const config *a, double phi_a, const config *b, double phi_b) {
-    double L = dmax(a->l, b->l);
-    double rho = dmin(L, 0.5 * a->kappa * L * L);
-    double d = hypot(b->bx - a->bx, b->by - a->by) + 0.5 * L * L * fabs(b->kappa - a->kappa) +
-               rho * fabs(phi_b - phi_a) + dmax(b->l - a->l, 0.0);
-    return d * (1.0 + 1e-9) + 1e-12 * (1.0 + fabs(a->bx) + fabs(a->by) + L);
+static double drift(const double *bx, const double *by, const double *kappa, const double *l, long a,
+                    double phi_a, long b, double phi_b) {
+    double L = dmax(l[a], l[b]);
+    double rho = dmin(L, 0.5 * kappa[a] * L * L);
+    double d = hypot(bx[b] - bx[a], by[b] - by[a]) + 0.5 * L * L * fabs(kappa[b] - kappa[a]) +
+               rho * fabs(phi_b - phi_a) + dmax(l[b] - l[a], 0.0);
+    return d * (1.0 + 1e-9) + 1e-12 * (1.0 + fabs(bx[a]) + fabs(by[a]) + L);
 }
 
 int softarm_tube_closest(long P, const double *bx, const double *by, const double *kappa, const double *phi,
@@ -382,7 +390,9 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
         free(anchor);
         return -1;
     }
-    for (long k = 0; k < P; k++) cfg[k] = config_at(k, bx, by, kappa, phi, l);
+    /* the configurations' bending-plane sines and cosines when first sampled (drift needs none):
+     * most configurations are excluded by drift alone */
+    for (long k = 0; k < P; k++) cfg[k].cphi = NAN;
     double h;
     for (long m = 0; m < M; m++) {
         best_v[m] = INFINITY;
@@ -407,13 +417,14 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
             if (!n_coarse) continue;
             long a = anchor[m];
             if (a >= 0) {
-                double implied = cand[m * P + a].lb - drift(&cfg[a], phi[a], &cfg[k], phi[k]);
+                double implied = cand[m * P + a].lb - drift(bx, by, kappa, l, a, phi[a], k, phi[k]);
                 if (implied > upper + margin) {
                     cd->lb = implied;
                     continue;
                 }
             }
             if (!have_pts) { /* the coarse samples' points once per configuration, for every obstacle */
+                configure(cfg, k, bx, by, kappa, phi, l);
                 rotated_points(&cfg[k], n_coarse, pts);
                 have_pts = 1;
             }
@@ -422,12 +433,17 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
             anchor[m] = k;
         }
     }
-    qsort(cand, (size_t)n_cand, sizeof *cand, by_bound);
-    for (long i = 0; i < n_cand; i++) {
+    /* only the candidates that can still hold the minimum are sorted (`upper` only falls from
+     * here): the loop below would stop before any other */
+    long n_keep = 0;
+    for (long i = 0; i < n_cand; i++)
+        if (cand[i].lb <= upper + margin) cand[n_keep++] = cand[i];
+    qsort(cand, (size_t)n_keep, sizeof *cand, by_bound);
+    for (long i = 0; i < n_keep; i++) {
         const candidate *cd = &cand[i];
         if (cd->lb > upper + margin) break; /* sorted: none of the rest can hold the minimum */
         obstacle o = {kind[cd->m], par + TC_PAR * cd->m};
-        const config *c = &cfg[cd->k];
+        const config *c = configure(cfg, cd->k, bx, by, kappa, phi, l);
         /* the fine samples' bound from rotated points first, without a sine and cosine per point:
          * most configurations the coarse bound lets through end here; their exact samples could
          * not have lowered `upper`, being above it (n_samples >= 2, checked by the caller) */
@@ -459,8 +475,7 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
 /* drift() of configuration 1 from configuration 0 of the caller's two-element arrays (for tests). */
 double softarm_tube_drift(const double *bx, const double *by, const double *kappa, const double *phi,
                           const double *l) {
-    config a = config_at(0, bx, by, kappa, phi, l), b = config_at(1, bx, by, kappa, phi, l);
-    return drift(&a, phi[0], &b, phi[1]);
+    return drift(bx, by, kappa, l, 0, phi[0], 1, phi[1]);
 }
 
 /* The lower bound softarm_tube_closest proves for each of P configurations over one obstacle

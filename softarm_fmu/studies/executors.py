@@ -39,8 +39,8 @@ from ..errors import ParameterError, RunInterrupted
 __all__ = [
     "DaskOptions",
     "call_task",
-    "dask_available",
     "chunk_size",
+    "dask_available",
     "error_message",
     "require_dask",
     "run_tasks",
@@ -110,7 +110,7 @@ def chunk_size(n_runs: int, n_workers: int, granule: int = 1) -> int:
 
     Each chunk costs the executor a round trip: measured on 2 CPUs, 1000 paper seeds, about
     1 ms a chunk in a pool of 2 (its processes wait for the parent, which shares the CPUs
-    with them), 0.5 s of an 8 s C-engine bench with a seed's 3 runs a chunk, 0.05 s with 30;
+    with them), 0.5 s of an 8 s C-engine bench with a seed's 3 runs a chunk, 0.05-0.07 s with 24;
     on Dask, where the scheduler and each worker's communication thread take their share,
     44 % of the serial steps/s per worker with one run a task.  At most 25 runs keeps the
     last chunks short, so that no worker waits long for the others at the end.
