@@ -487,8 +487,9 @@ def compute_metrics(
     n_reached = sum(t is not None for t in reached)
 
     # current goal per sample: from the controller if it recorded it, else from the reach times
-    gi = np.asarray(getattr(rec, "goal_index", np.full(n, -1)), dtype=np.int64)
-    if gi.shape != (n,) or np.any(gi[: max(n - 1, 0)] < 0):
+    gi = getattr(rec, "goal_index", None)
+    gi = np.asarray(gi, dtype=np.int64) if gi is not None else np.full(n, -1, dtype=np.int64)
+    if gi.shape != (n,) or (n > 1 and gi[: n - 1].min() < 0):
         gi = current_goal_index(n, dt, reached)
     q = np.asarray(rec.q, dtype=float)
     atol = 1e-9 * np.abs(np.asarray(q_max, dtype=float) - np.asarray(q_min, dtype=float))
@@ -519,7 +520,7 @@ def compute_metrics(
                 mean_kappa_near = float(np.mean(np.asarray(rec.kappa)[near]))
     collision = bool((tip_clear is not None and tip_clear < 0) or (body_clear is not None and body_clear < 0))
     # the sample whose backbone came closest: where the tube's search starts
-    hint = int(np.unravel_index(np.argmin(d_body), np.shape(d_body))[0]) if distances is not None and n else None
+    hint = int(np.argmin(d_body)) // (np.size(d_body) // n) if distances is not None and n else None
     tube = tube_contact(rec, obstacles, r, dt, hint) if obstacles and n else None
     if tube is not None and tube.min_clearance < 0.0:
         collision = True

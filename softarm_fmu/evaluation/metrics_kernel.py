@@ -135,8 +135,10 @@ def trajectory(x: np.ndarray, dt: float, goals: np.ndarray, goal_index: np.ndarr
     gi = _c(np.asarray(goal_index)[:n], np.int64)
     if q.shape != (n, A) or q_cmd.shape != (n, A) or gi.shape != (n,):
         return None
-    lim = _c(np.stack([q_min, q_max, atol])).reshape(3, A)
-    lk = _c(np.stack([np.reshape(length, n), np.reshape(kappa, n)]))
+    lim = np.empty((3, A))  # rows written in place: np.stack costs three times as much
+    lim[0], lim[1], lim[2] = q_min, q_max, atol
+    lk = np.empty((2, n))
+    lk[0], lk[1] = np.reshape(length, n), np.reshape(kappa, n)
     G, m1, m3 = len(goals), max(n - 1, 0), max(n - 3, 0)
     # one buffer per type for the outputs: steps, jerk_sq, goal_min, out / edges, counts
     dbl = np.empty(m1 + 3 * m3 + G + 4)

@@ -301,7 +301,6 @@ def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
     n = len(x)
     hit_kinds: list[str] = []
     first: float | None = None
-    worst = (math.inf, -1, -1)  # (clearance, sample, obstacle)
     tip_path_min = math.inf
     body_worst = (math.inf, -1)  # (clearance, backbone index)
     tip_hit = body_hit = False
@@ -310,33 +309,36 @@ def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
         per = obstacle_clearances(rec, sc.obstacles, r)
     # every obstacle's path segments in one compiled call where it applies (the same numbers)
     segs = distance_kernel.path_segments(sc.obstacles, x, per[0], TOUCH_M, SEGMENT_SLACK) if n > 1 else None
+    # the minima of all obstacles at once: each sample's closest backbone point per obstacle, and the
+    # deepest tip or body sample (np.argmin's first in (obstacle, sample) order, as a loop over the
+    # obstacles keeping the first strictly smaller one finds it)
+    body_ps = per[1].min(axis=2)
+    tip_mins, body_mins = per[0].min(axis=1).tolist(), body_ps.min(axis=1).tolist()
+    cand = np.minimum(per[0], body_ps)
+    j_w, k_w = divmod(int(np.argmin(cand)), n)
+    worst = (float(cand[j_w, k_w]), k_w, j_w)
     for j, ob in enumerate(sc.obstacles):
-        d_tip, d_body = per[0][j], per[1][j]
-        tip_min = float(d_tip.min())
-        body_per_sample = d_body.min(axis=1)  # each sample's closest backbone point
+        tip_min = tip_mins[j]
         if segs is not None:
             seg_min, touch = float(segs[0][j]), segs[1][j]
         elif n > 1:
-            seg_min, touch = path_segment_distance(ob, x, d_tip)
+            seg_min, touch = path_segment_distance(ob, x, per[0][j])
         else:
             seg_min, touch = tip_min, np.zeros(0, dtype=bool)
         tip_path_min = min(tip_path_min, seg_min, tip_min)
         t_hit = bool(tip_min < 0.0 or seg_min <= TOUCH_M)
-        b_hit = bool(body_per_sample.min() < 0.0)
+        b_hit = bool(body_mins[j] < 0.0)
         if t_hit or b_hit:
             hit_kinds.append(kinds[j] if j < len(kinds) else type(ob).__name__.lower())
-            k_first = int(np.flatnonzero((body_per_sample < 0.0) | (d_tip < 0.0) | np.r_[touch, False])[0])
+            k_first = int(np.flatnonzero((body_ps[j] < 0.0) | (per[0][j] < 0.0) | np.r_[touch, False])[0])
             first = k_first * res.dt if first is None else min(first, k_first * res.dt)
         tip_hit |= t_hit
         body_hit |= b_hit
         if b_hit:
+            d_body = per[1][j]
             k, i = np.unravel_index(int(np.argmin(d_body)), d_body.shape)
             if d_body[k, i] < body_worst[0]:
                 body_worst = (float(d_body[k, i]), int(i))
-        cand = np.minimum(d_tip, body_per_sample)
-        k = int(np.argmin(cand))
-        if cand[k] < worst[0]:
-            worst = (float(cand[k]), k, j)
     out["tip_path_min_clearance_m"] = float(tip_path_min)
     out["tip_collision"] = tip_hit
     out["body_collision"] = body_hit

@@ -726,9 +726,9 @@ def _kernel(obstacles: Sequence[Obstacle], kernel: str) -> Any:
     """The compiled kernel for these obstacles under ``kernel``, or ``None`` for numpy."""
     if kernel == "numpy":
         return None
-    other = sorted({type(ob).__name__ for ob in obstacles if not isinstance(ob, (Sphere, Rectangle, Box))})
-    if other:
+    if not all(isinstance(ob, (Sphere, Rectangle, Box)) for ob in obstacles):
         if kernel == "c":
+            other = sorted({type(ob).__name__ for ob in obstacles if not isinstance(ob, (Sphere, Rectangle, Box))})
             raise ParameterError(f"kernel='c' computes spheres, rectangles and boxes, not {', '.join(other)}")
         return None
     if all(isinstance(ob, Sphere) for ob in obstacles):  # closed form: nothing to search
@@ -749,21 +749,25 @@ def _tube_closest_kernel(fn: Any, bx: Floats, by: Floats, kappa: Floats, phi: Fl
     from . import tube_kernel
 
     M = len(obstacles)
-    v, k, s = np.full(M, np.inf), np.full(M, -1, dtype=np.intp), np.zeros(M)
-    upper = np.inf
-    others = []
-    for m, ob in enumerate(obstacles):
-        if isinstance(ob, Sphere):
-            sm, dm, _, _, _ = _sphere_min(ob.center, ob.radius, bx, by, kappa, phi, l)
-            dr = dm - r
-            k[m] = int(np.argmin(dr))
-            v[m], s[m] = dr[k[m]], sm[k[m]]
-            upper = min(upper, float(np.min(dm)))
-        else:
-            others.append(m)
+    others = [m for m, ob in enumerate(obstacles) if not isinstance(ob, Sphere)]
+    if len(others) == M:  # no spheres: the kernel's values are all there is
+        upper = np.inf
+    else:
+        v, k, s = np.full(M, np.inf), np.full(M, -1, dtype=np.intp), np.zeros(M)
+        upper = np.inf
+        for m, ob in enumerate(obstacles):
+            if isinstance(ob, Sphere):
+                sm, dm, _, _, _ = _sphere_min(ob.center, ob.radius, bx, by, kappa, phi, l)
+                dr = dm - r
+                k[m] = int(np.argmin(dr))
+                v[m], s[m] = dr[k[m]], sm[k[m]]
+                upper = min(upper, float(np.min(dm)))
     vo, ko, so = tube_kernel.closest(fn, bx, by, kappa, phi, l, [obstacles[m] for m in others], r, upper,
                                      n_samples, n_coarse, n_brackets, tol, _CLOSEST_MARGIN, hint)
-    v[others], k[others], s[others] = vo, ko, so
+    if len(others) == M:
+        v, k, s = vo, ko, so
+    else:
+        v[others], k[others], s[others] = vo, ko, so
     best = -1
     for m in range(M):  # the smallest value; among equal ones the first configuration, then obstacle
         if k[m] >= 0 and (best < 0 or v[m] < v[best] or (v[m] == v[best] and k[m] < k[best])):
