@@ -21,6 +21,7 @@ __all__ = [
     "ValidationError",
     "RunIncomplete",
     "RunInterrupted",
+    "WorkerDied",
 ]
 
 
@@ -98,3 +99,8 @@ class RunIncomplete(SoftArmError, RuntimeError):
 
 class RunInterrupted(RunIncomplete):
     """The run was interrupted (Ctrl-C / SIGINT); :attr:`partial` holds what was recorded."""
+
+
+class WorkerDied(SoftArmError, RuntimeError):
+    """A worker process of a study ended while it ran a run (killed, out of memory, a crash in an
+    FMU): the row of that run, when it died there again on its retry."""

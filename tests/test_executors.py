@@ -1,10 +1,13 @@
 """Where a study's runs execute (no Dask needed): the chunks a pool and Dask hand out."""
 from __future__ import annotations
 
-import multiprocessing.pool
+import os
+import signal
+from pathlib import Path
 
 import pytest
 
+from softarm_fmu.errors import ParameterError
 from softarm_fmu.studies import executors
 from softarm_fmu.studies.executors import MAX_CHUNK, chunk_size
 
@@ -24,19 +27,63 @@ def test_a_chunk_holds_whole_seeds(n_runs: int, threads: int, granule: int, expe
     assert size % granule == 0 and (size <= MAX_CHUNK or size == granule)
 
 
-def test_the_pool_hands_out_chunks_of_chunk_size(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
-    """A pool process gets chunk_size(...) tasks at a time (one round trip each), and the rows
-    come back in task order whatever the chunks."""
-    seen: list[int] = []
-    real = multiprocessing.pool.Pool.imap_unordered
+def _pid_row(task: int) -> dict:
+    """A row saying which process ran the task (module level: the workers import it)."""
+    return {"i": task, "pid": os.getpid()}
 
-    def spy(self, func, iterable, chunksize=1):  # noqa: ANN001 - the Pool method's signature
-        seen.append(chunksize)
-        return real(self, func, iterable, chunksize)
 
-    monkeypatch.setattr(multiprocessing.pool.Pool, "imap_unordered", spy)
-    tasks = [[("i", i)] for i in range(200)]  # dict(task) is the row
-    rows = executors.run_tasks(dict, tasks, tmp_path / "unused.fmu", init=None, error_row=executors.bench_error_row,
-                               workers=2, progress=False, granule=2)
-    assert rows == [{"i": i} for i in range(200)]
-    assert seen == [12]  # 200 runs // (8 chunks x 2 workers) = 12, a multiple of 2
+def _error_row(task, exc: BaseException) -> dict:  # noqa: ANN001 - any task
+    i = task[0] if isinstance(task, tuple) else task
+    return {"i": i, "error": executors.error_message(exc)}
+
+
+def _die_on(task: tuple) -> dict:
+    """Kill this worker when running task ``doomed``: every time, or only the first time if
+    ``marker`` is a path (the file records that it happened)."""
+    i, doomed, marker = task
+    if i == doomed and (marker is None or not os.path.exists(marker)):
+        if marker is not None:
+            open(marker, "w").close()
+        os.kill(os.getpid(), signal.SIGKILL)
+    return {"i": i}
+
+
+def _unloadable(path: str, params: list, *files: str) -> None:
+    raise ParameterError(f"cannot load {path!r} in this worker")
+
+
+def test_the_pool_runs_a_chunk_in_one_process_and_returns_the_rows_in_order(tmp_path: Path) -> None:
+    rows = executors.run_tasks(_pid_row, list(range(200)), tmp_path / "unused.fmu", init=None,
+                               error_row=_error_row, workers=2, progress=False, granule=2)
+    assert [r["i"] for r in rows] == list(range(200))
+    size = 12  # 200 runs // (8 chunks x 2 workers), a multiple of 2
+    assert chunk_size(200, 2, 2) == size
+    for a in range(0, 200, size):
+        assert len({r["pid"] for r in rows[a:a + size]}) == 1, f"chunk at {a} ran in several processes"
+    assert len({r["pid"] for r in rows}) == 2 and os.getpid() not in {r["pid"] for r in rows}
+
+
+def test_a_worker_killed_once_costs_a_rerun_and_no_row(tmp_path: Path) -> None:
+    marker = tmp_path / "killed"
+    tasks = [(i, 7, str(marker)) for i in range(60)]
+    arrived: list[int] = []
+    rows = executors.run_tasks(_die_on, tasks, tmp_path / "unused.fmu", init=None, error_row=_error_row,
+                               workers=2, progress=False, on_row=lambda i, row: arrived.append(i))
+    assert marker.exists()  # the worker running task 7 was killed
+    assert rows == [{"i": i} for i in range(60)]
+    assert sorted(arrived) == list(range(60))  # each row delivered once
+
+
+def test_a_run_that_kills_its_worker_every_time_is_its_error_row(tmp_path: Path) -> None:
+    tasks = [(i, 7, None) for i in range(200)]  # chunks of 12: the others of task 7's are run again alone
+    rows = executors.run_tasks(_die_on, tasks, tmp_path / "unused.fmu", init=None, error_row=_error_row,
+                               workers=2, progress=False)
+    assert rows[7] == {"i": 7, "error": "WorkerDied: the worker process running it died (killed by SIGKILL), "
+                                         "2 times"}
+    assert rows[:7] + rows[8:] == [{"i": i} for i in range(200) if i != 7]
+
+
+def test_an_initialiser_failing_in_a_worker_raises_here(tmp_path: Path) -> None:
+    with pytest.raises(ParameterError, match="cannot load .* in this worker"):
+        executors.run_tasks(_pid_row, list(range(10)), tmp_path / "x.fmu", init=_unloadable, error_row=_error_row,
+                            workers=2, progress=False)

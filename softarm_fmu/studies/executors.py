@@ -7,8 +7,10 @@ Every executor calls the same worker-side code, :func:`call_task`: a study hands
 *error row* ``error_row(task, exc) -> row``: a run that raises anything becomes a row
 with its error, never a lost study.
 
-``run_tasks(..., workers=1)`` runs serially, ``workers=K`` in a ``spawn`` pool of K
-processes, ``dask=DaskOptions(...)`` through ``dask.distributed``:
+``run_tasks(..., workers=1)`` runs serially, ``workers=K`` in a pool of K spawned processes
+(:mod:`softarm_fmu.studies.procpool`: a worker that dies costs its chunk a re-run, and a run a
+worker dies on twice is a row with its error, :class:`~softarm_fmu.errors.WorkerDied`),
+``dask=DaskOptions(...)`` through ``dask.distributed``:
 
 * ``DaskOptions(workers=K)`` starts a ``LocalCluster`` on this machine (K worker
   processes with one thread each, listening on the loopback interface only, no dashboard);
@@ -108,12 +110,15 @@ def chunk_size(n_runs: int, n_workers: int, granule: int = 1) -> int:
     least one granule: e.g. a seed's runs, which share one generated environment in the
     process that runs them).
 
-    Each chunk costs the executor a round trip: measured on 2 CPUs, 1000 paper seeds, about
-    1 ms a chunk in a pool of 2 (its processes wait for the parent, which shares the CPUs
-    with them), 0.5 s of an 8 s C-engine bench with a seed's 3 runs a chunk, 0.05-0.07 s with 24;
-    on Dask, where the scheduler and each worker's communication thread take their share,
-    44 % of the serial steps/s per worker with one run a task.  At most 25 runs keeps the
-    last chunks short, so that no worker waits long for the others at the end.
+    Each chunk costs the executor a message each way.  Measured on 2 CPUs, 1000 paper seeds,
+    C engine: in ``multiprocessing.Pool``, whose processes wait for the parent (which shares
+    the CPUs with them) between chunks, a process's gaps between runs summed to 0.4-0.6 s of an
+    8 s bench with a seed's 3 runs a chunk, and to 0.03-0.08 s with 24; in the pool of
+    :mod:`~softarm_fmu.studies.procpool`, which hands a process its next chunk before it asks,
+    0.02-0.05 s with 24.  On Dask, where the scheduler and each worker's communication thread
+    take their share: 44 % of the serial steps/s per worker with one run a task.  At most 25
+    runs keeps the last chunks short, so that no worker waits long for the others at the end,
+    and a worker's death costs little to run again.
     """
     g = max(1, int(granule))
     return max(g, min(MAX_CHUNK, n_runs // (8 * max(1, n_workers))) // g * g)
@@ -159,11 +164,6 @@ def _pool_init(init: InitFn | None, path: str, params: list, files: list) -> Non
     _ensure_init(init, path, params, files)
 
 
-def _pool_call(item: tuple) -> tuple[int, dict]:
-    fn, error_row, i, task = item
-    return i, call_task(fn, task, error_row)
-
-
 # --------------------------------------------------------------------------- client side
 
 
@@ -196,10 +196,12 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
         workers as ``fmu`` is; ``init`` receives their paths in this process (serial, pool)
         or on the worker (Dask) after ``params``.
     workers : int
-        Without ``dask``: 1 serial, K > 1 a spawned pool of K processes.  The pool's processes
-        ignore SIGINT: Ctrl-C in this process terminates them and propagates (as
-        ``KeyboardInterrupt``, or :class:`~softarm_fmu.errors.RunInterrupted` from a serial
-        run); each removes the FMUs it extracted when it ends.
+        Without ``dask``: 1 serial, K > 1 a pool of K spawned processes
+        (:func:`softarm_fmu.studies.procpool.run_chunks`).  The pool's processes ignore SIGINT:
+        Ctrl-C in this process terminates them and propagates (as ``KeyboardInterrupt``, or
+        :class:`~softarm_fmu.errors.RunInterrupted` from a serial run); each removes the FMUs
+        it extracted when it ends.  A process that dies (killed, a crash) is replaced and its
+        chunk's runs are run again, one at a time; a run a process dies on twice is its error row.
     granule : int
         The tasks go out in chunks of :func:`chunk_size` tasks, a multiple of ``granule``
         (e.g. a seed's runs, which share one generated environment in the process that runs
@@ -230,25 +232,19 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
                 if bar is not None:
                     bar.update(1)
         else:
-            import multiprocessing as mp
+            from .procpool import run_chunks
 
-            ctx = mp.get_context("spawn")
-            items = [(fn, error_row, i, t) for i, t in enumerate(tasks)]
-            initargs = (init, str(fmu), list(params), [str(f) for f in files])
-            pool = ctx.Pool(workers, initializer=_pool_init, initargs=initargs)
-            try:
-                for i, row in pool.imap_unordered(_pool_call, items, chunksize=chunk_size(len(items), workers, granule)):
-                    rows[i] = row
-                    if on_row is not None:
-                        on_row(i, row)
-                    if bar is not None:
-                        bar.update(1)
-                pool.close()  # the processes end normally and remove their extracted FMUs
-            except BaseException:
-                pool.terminate()  # Ctrl-C or an error: stop the processes now (SIGTERM cleans up)
-                raise
-            finally:
-                pool.join()
+            def deliver(i: int, row: dict) -> None:
+                rows[i] = row
+                if on_row is not None:
+                    on_row(i, row)
+                if bar is not None:
+                    bar.update(1)
+
+            size = chunk_size(len(tasks), workers, granule)
+            indexed = list(enumerate(tasks))
+            run_chunks([indexed[a:a + size] for a in range(0, len(indexed), size)], fn, error_row,
+                       (init, str(fmu), list(params), [str(f) for f in files]), workers, deliver)
     finally:
         if bar is not None:
             bar.close()
