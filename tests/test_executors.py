@@ -87,3 +87,29 @@ def test_an_initialiser_failing_in_a_worker_raises_here(tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match="cannot load .* in this worker"):
         executors.run_tasks(_pid_row, list(range(10)), tmp_path / "x.fmu", init=_unloadable, error_row=_error_row,
                             workers=2, progress=False)
+
+
+def test_killing_a_pool_worker_mid_bench_loses_no_row(fmu_paths) -> None:
+    """As the Dask test does it: a worker killed while the study runs, the rows those of the serial run."""
+    import multiprocessing
+
+    from softarm_fmu.studies import bench
+
+    seeds = range(8)
+    serial = bench.run_bench(seeds, fmu_paths[2], workers=1, progress=False, duration=6.0)
+    killed: list[int] = []
+
+    def kill_one(i: int, row: dict) -> None:
+        if not killed:  # the first chunk is back: both workers are running
+            victim = multiprocessing.active_children()[0]
+            os.kill(victim.pid, signal.SIGKILL)
+            killed.append(victim.pid)
+
+    tasks = [(int(s), c, 6.0, "paper") for s in seeds for c in bench.CONTROLLERS]
+    rows = executors.run_tasks(bench.run_one, tasks, fmu_paths[2], (), init=bench._init_worker,
+                               error_row=executors.bench_error_row, workers=2, progress=False, on_row=kill_one)
+    assert len(killed) == 1
+    assert all(r.get("error") is None for r in rows), [r["error"] for r in rows if r.get("error")]
+    volatile = {"wall_time_s", "steps_per_s"}
+    assert [{k: v for k, v in r.items() if k not in volatile} for r in rows] == \
+        [{k: v for k, v in r.items() if k not in volatile} for r in serial]
