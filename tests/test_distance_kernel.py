@@ -115,6 +115,8 @@ def test_bench_details_are_the_same_without_the_kernel(monkeypatch: pytest.Monke
     dist = obstacle_clearances(out.result.rec, obs, out.result.plant.r)
     monkeypatch.setattr(distance_kernel, "library", lambda: None)
     assert distance_kernel.signed_distances(obs, x) is None
+    a = np.random.default_rng(2).normal(size=(5, 17))
+    assert np.array_equal(distance_kernel.row_min(a), a.min(axis=-1))
     assert bench.collision_details(out, ("sphere", "plate", "box")) == with_kernel
     numpy_dist = obstacle_clearances(out.result.rec, obs, out.result.plant.r)
     assert all(np.array_equal(a, b) for a, b in zip(dist, numpy_dist))
@@ -138,6 +140,26 @@ def test_other_classes_and_non_finite_points_are_left_to_numpy() -> None:
     rec = _fake_outcome(x, [Wider(np.array([0.0, 0.0, 0.1]), 0.02)]).result.rec
     d_tip, _ = obstacle_clearances(rec, [Wider(np.array([0.0, 0.0, 0.1]), 0.02)], 0.015)
     assert np.array_equal(d_tip[0], s.signed_distance(x) - 0.01)
+
+
+@pytest.mark.parametrize("shape", [(665, 17), (3, 665, 17), (4, 1), (1, 9), (7,)])
+def test_row_minima_are_numpys(shape: tuple[int, ...]) -> None:
+    a = np.random.default_rng(len(shape) * 100 + shape[-1]).normal(size=shape)
+    got = distance_kernel.row_min(a)
+    assert got.shape == shape[:-1] and np.array_equal(got, a.min(axis=-1))
+
+
+def test_row_minima_with_a_nan_or_a_signed_zero_are_numpys() -> None:
+    """numpy's reduction order decides the sign of a zero minimum: those rows are numpy's own."""
+    a = np.abs(np.random.default_rng(5).normal(size=(6, 17))) + 0.5
+    a[1, 4] = np.nan
+    a[2, 3], a[2, 9] = 0.0, -0.0
+    a[3, 0], a[3, 16] = -0.0, 0.0
+    got, want = distance_kernel.row_min(a), a.min(axis=-1)
+    assert np.array_equal(got, want, equal_nan=True)
+    assert np.array_equal(np.signbit(got), np.signbit(want))
+    assert distance_kernel.library().softarm_row_min(1, 17, np.ascontiguousarray(a[2]).ctypes.data,
+                                                      np.empty(1).ctypes.data) == 1
 
 
 def test_without_a_compiler_numpy_computes_and_says_why(no_compiler) -> None:

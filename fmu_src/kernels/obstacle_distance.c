@@ -26,6 +26,23 @@ int softarm_signed_distances(long M, const int *kind, const double *par, long n,
     return 0;
 }
 
+/* out[r] = the smallest of the len >= 1 numbers a[r len .. r len + len - 1], for each of `rows`
+ * rows: numpy's a.min(axis=-1), whose reduction over a short last axis costs a few microseconds
+ * per hundred rows.  Returns 1 if a row holds a NaN or its smallest is a zero (numpy's order of
+ * reduction decides the sign of a zero; the caller lets numpy compute those), else 0. */
+int softarm_row_min(long rows, long len, const double *a, double *out) {
+    int other = 0;
+    for (long r = 0; r < rows; ++r) {
+        const double *x = a + r * len;
+        double m = x[0];
+        for (long j = 1; j < len; ++j) m = x[j] < m ? x[j] : m;
+        for (long j = 0; j < len; ++j) other |= x[j] != x[j];
+        other |= m == 0.0;
+        out[r] = m;
+    }
+    return other;
+}
+
 /* path_segment_distance for each obstacle j of the n >= 2 path samples x (n, 3), given their
  * signed distances d_x (M, n): seg_min[j], the smallest distance over the segments
  * x[i] -> x[i+1], and touch[j * (n - 1) + i], segment i's distance <= touch_m.  Past two

@@ -37,6 +37,7 @@ from ..controller.core import PlantInfo
 from ..errors import ParameterError, RunIncomplete
 from ..evaluation.metrics import compute_metrics, obstacle_clearances
 from ..fmi import FMUFile, load_fmu
+from ..world import distance_kernel
 from ..world.scenario import DEFAULT_TOLERANCE
 from .cosim import CosimResult, simulate
 from .params import PLANT_PREFIX, check_plant_parameters, parse_params
@@ -265,7 +266,7 @@ def _outcome(res: CosimResult, sc: Any, gains: Any, controller: str, extra: dict
     )
     d_tip = d_body = None
     if dist is not None:
-        d_tip, d_body = dist[0], np.min(dist[1], axis=1)
+        d_tip, d_body = dist[0], distance_kernel.row_min(dist[1])  # np.min(dist[1], axis=1), compiled
     return RunOutcome(m, res, sc, gains, controller, d_tip=d_tip, d_body=d_body, obstacle_distances=per)
 
 

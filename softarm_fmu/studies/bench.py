@@ -312,7 +312,7 @@ def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
     # the minima of all obstacles at once: each sample's closest backbone point per obstacle, and the
     # deepest tip or body sample (np.argmin's first in (obstacle, sample) order, as a loop over the
     # obstacles keeping the first strictly smaller one finds it)
-    body_ps = per[1].min(axis=2)
+    body_ps = distance_kernel.row_min(per[1])  # per[1].min(axis=2), compiled
     tip_mins, body_mins = per[0].min(axis=1).tolist(), body_ps.min(axis=1).tolist()
     cand = np.minimum(per[0], body_ps)
     j_w, k_w = divmod(int(np.argmin(cand)), n)

@@ -32,7 +32,7 @@ from ..errors import BuildError
 from ..kernel_build import build, kernel_source
 
 __all__ = ["KIND_BOX", "KIND_RECT", "KIND_SPHERE", "NAME", "PAR", "library", "obstacle_parameters", "pack",
-           "path_segments", "signed_distances", "status"]
+           "path_segments", "row_min", "signed_distances", "status"]
 
 #: The kernel's name: ``fmu_src/kernels/obstacle_distance.c``.
 NAME = "obstacle_distance"
@@ -56,6 +56,8 @@ def library() -> Any:
         return None
     sd.restype = seg.restype = ctypes.c_int
     sd.argtypes = [ctypes.c_long, _P, _P, ctypes.c_long, _P, ctypes.c_double, _P]
+    lib.softarm_row_min.restype = ctypes.c_int
+    lib.softarm_row_min.argtypes = [ctypes.c_long, ctypes.c_long, _P, _P]
     seg.argtypes = [ctypes.c_long, _P, ctypes.c_long, _P, _P, _P, ctypes.c_double, ctypes.c_double, _P, _P]
     _status["reason"] = f"loaded {path}"
     return lib
@@ -136,6 +138,22 @@ def signed_distances(obstacles: Sequence[Any], points: np.ndarray, sub: float = 
     out = np.empty((len(obstacles), len(pts)))
     lib.softarm_signed_distances(len(obstacles), kind.ctypes.data, par.ctypes.data, len(pts), pts.ctypes.data,
                                  float(sub), out.ctypes.data)
+    return out
+
+
+def row_min(a: np.ndarray) -> np.ndarray:
+    """``a.min(axis=-1)``, the same numbers, compiled where it is available: numpy's reduction over
+    a short last axis (a recording's 17 backbone points per sample) costs about 30 us for 665 rows,
+    the kernel's loop a few.  numpy computes it where the kernel is not available or a row holds a
+    NaN or a zero (whose sign numpy's order of reduction decides)."""
+    a = np.asarray(a)
+    lib = library() if a.dtype == np.float64 and a.ndim >= 1 and a.shape[-1] > 0 else None
+    if lib is None:
+        return a.min(axis=-1)
+    c = np.ascontiguousarray(a)
+    out = np.empty(a.shape[:-1])
+    if lib.softarm_row_min(out.size, a.shape[-1], c.ctypes.data, out.ctypes.data) != 0:
+        return a.min(axis=-1)
     return out
 
 
