@@ -27,9 +27,11 @@ __all__ = ["FLAGS", "build", "kernel_source"]
 
 #: Compiler flags of every kernel (besides include folders, the source, ``-o`` and ``-lm``):
 #: ``-ffp-contract=off``, no fused multiply-add, so that a kernel repeating numpy's arithmetic
-#: rounds as numpy does.
-FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared",
-                          "-ffp-contract=off")
+#: rounds as numpy does.  ``-O3 -fno-math-errno`` lets the compiler vectorise loops over points
+#: (``sqrt`` need not set ``errno``): the obstacle distances of a recording take half the time,
+#: with the same values (IEEE arithmetic in the same order; nothing reassociated, no fast math).
+FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O3", "-fno-math-errno", "-fPIC",
+                          "-shared", "-ffp-contract=off")
 
 
 def kernel_source(name: str) -> Path:

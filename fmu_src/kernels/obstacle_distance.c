@@ -20,8 +20,16 @@ int softarm_signed_distances(long M, const int *kind, const double *par, long n,
     for (long j = 0; j < M; ++j) {
         const double *p = par + j * OD_PAR;
         double *o = out + j * n;
-        for (long k = 0; k < n; ++k)
-            o[k] = sd(kind[j], p, pts[3 * k], pts[3 * k + 1], pts[3 * k + 2]) - sub;
+        switch (kind[j]) { /* one loop per kind: the compiler can keep the obstacle in registers */
+        case OD_SPHERE:
+            for (long k = 0; k < n; ++k) o[k] = sd(OD_SPHERE, p, pts[3 * k], pts[3 * k + 1], pts[3 * k + 2]) - sub;
+            break;
+        case OD_RECT:
+            for (long k = 0; k < n; ++k) o[k] = sd(OD_RECT, p, pts[3 * k], pts[3 * k + 1], pts[3 * k + 2]) - sub;
+            break;
+        default:
+            for (long k = 0; k < n; ++k) o[k] = sd(OD_BOX, p, pts[3 * k], pts[3 * k + 1], pts[3 * k + 2]) - sub;
+        }
     }
     return 0;
 }

@@ -42,6 +42,7 @@ KIND_SPHERE, KIND_RECT, KIND_BOX, PAR = 0, 1, 2, 14
 #: Arrays go to the kernel as their addresses (``ndarray.ctypes.data``): half the cost of ``data_as``.
 _P = ctypes.c_void_p
 _status: dict[str, Any] = {}
+_ZEROS = (0.0,) * PAR
 
 
 @functools.lru_cache(maxsize=1)
@@ -81,23 +82,20 @@ def pack(obstacles: Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:
     """
     from .obstacles import Box, Rectangle, Sphere
 
-    kind = np.empty(len(obstacles), dtype=np.int32)
-    par = np.zeros((len(obstacles), PAR))
-    for m, ob in enumerate(obstacles):
+    kinds, rows = [], []
+    for ob in obstacles:  # rows as lists, one array: a slice assignment per part cost 3 us each
         if isinstance(ob, Sphere):
-            kind[m] = KIND_SPHERE
-            par[m, :4] = [*ob._c, ob.radius]
+            kinds.append(KIND_SPHERE)
+            rows.append([*ob._c, ob.radius, *_ZEROS[:PAR - 4]])
         elif isinstance(ob, Rectangle):
-            kind[m] = KIND_RECT
-            par[m, :9] = ob._cuv
-            par[m, 9:12] = ob.normal
-            par[m, 12:] = ob._h
+            kinds.append(KIND_RECT)
+            rows.append([*ob._cuv, *ob.normal.tolist(), *ob._h])
         elif isinstance(ob, Box):
-            kind[m] = KIND_BOX
-            par[m, :6] = ob._ch
+            kinds.append(KIND_BOX)
+            rows.append([*ob._ch, *_ZEROS[:PAR - 6]])
         else:
             raise TypeError(f"the kernels take spheres, rectangles and boxes, not {type(ob).__name__}")
-    return kind, par
+    return np.array(kinds, dtype=np.int32), np.array(rows, dtype=float).reshape(len(obstacles), PAR)
 
 
 def obstacle_parameters(obstacles: Sequence[Any]) -> tuple[np.ndarray, np.ndarray] | None:
