@@ -17,7 +17,8 @@ closest) is sampled first, so that the best value is low from the start: on the 
 recordings that halves the kernel's time again (0.39 -> 0.21 ms a call), with the same values.
 
 The shared library is compiled on first use by :func:`softarm_fmu.kernel_build.build`
-(``-O2 -ffp-contract=off``: no fused multiply-add, so the rounding is numpy's) into
+(:data:`~softarm_fmu.kernel_build.FLAGS`; ``-ffp-contract=off``: no fused multiply-add, so the
+rounding is numpy's) into
 ``kernels/`` of the build folder, named by the digest of its source and command, and loaded
 with :mod:`ctypes`.  Where that cannot be done (no compiler, a read-only
 folder), :func:`library` returns ``None`` and :func:`status` says why: ``tube_closest`` then
