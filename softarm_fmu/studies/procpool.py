@@ -124,9 +124,11 @@ def run_chunks(chunks: Sequence[Chunk], fn: Callable, error_row: Callable, init_
 
     def feed(w: _Worker) -> None:
         while len(w.sent) < PREFETCH and queue:
-            cid = queue.popleft()
-            w.sent.append(cid)
-            w.conn.send((cid, work[cid]))
+            try:
+                w.conn.send((queue[0], work[queue[0]]))
+            except OSError:  # it died after its last result: wait() finds its end
+                return
+            w.sent.append(queue.popleft())
 
     def died(w: _Worker) -> None:
         pool.remove(w)
@@ -182,7 +184,10 @@ def run_chunks(chunks: Sequence[Chunk], fn: Callable, error_row: Callable, init_
                 elif not w.conn.poll():  # ended, with nothing more to read
                     died(w)
         for w in pool:
-            w.conn.send(None)  # the workers end normally and remove their extracted FMUs
+            try:
+                w.conn.send(None)  # the workers end normally and remove their extracted FMUs
+            except OSError:  # one that died idle
+                pass
         for w in pool:
             w.process.join()
     except BaseException:

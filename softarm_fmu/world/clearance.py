@@ -750,11 +750,9 @@ def _tube_closest_kernel(fn: Any, bx: Floats, by: Floats, kappa: Floats, phi: Fl
 
     M = len(obstacles)
     others = [m for m, ob in enumerate(obstacles) if not isinstance(ob, Sphere)]
-    if len(others) == M:  # no spheres: the kernel's values are all there is
-        upper = np.inf
-    else:
+    upper = np.inf
+    if len(others) < M:  # the spheres in closed form (without them the kernel's values are all there is)
         v, k, s = np.full(M, np.inf), np.full(M, -1, dtype=np.intp), np.zeros(M)
-        upper = np.inf
         for m, ob in enumerate(obstacles):
             if isinstance(ob, Sphere):
                 sm, dm, _, _, _ = _sphere_min(ob.center, ob.radius, bx, by, kappa, phi, l)
