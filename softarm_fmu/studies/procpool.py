@@ -5,7 +5,8 @@ worker runs, so a worker that dies costs one retry, not the study.
 but never delivers the results of the chunk it was running: ``imap_unordered`` then waits
 forever, and a study hangs with nothing written.  Here each worker has its own pipe and holds at
 most :data:`PREFETCH` chunks (the one it runs and the next, so that no round trip separates
-them); the parent waits on the pipes and on the processes' sentinels together
+them, while there are chunks enough for every worker); the parent waits on the pipes and on the
+processes' sentinels together
 (:func:`multiprocessing.connection.wait`).  When a worker ends without having sent the result of
 its first chunk:
 
@@ -123,7 +124,9 @@ def run_chunks(chunks: Sequence[Chunk], fn: Callable, error_row: Callable, init_
         return w
 
     def feed(w: _Worker) -> None:
-        while len(w.sent) < PREFETCH and queue:
+        # a next chunk ahead only while there is one for every worker: the last ones go to whichever
+        # asks first, so that none waits at the end while another still holds two
+        while queue and (not w.sent or (len(w.sent) < PREFETCH and len(queue) >= len(pool))):
             try:
                 w.conn.send((queue[0], work[queue[0]]))
             except OSError:  # it died after its last result: wait() finds its end
