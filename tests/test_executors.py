@@ -48,6 +48,11 @@ def _die_on(task: tuple) -> dict:
     return {"i": i}
 
 
+def _always_die(task: int) -> dict:
+    os.kill(os.getpid(), signal.SIGKILL)
+    return {"i": task}
+
+
 def _unloadable(path: str, params: list, *files: str) -> None:
     raise ParameterError(f"cannot load {path!r} in this worker")
 
@@ -81,6 +86,30 @@ def test_a_run_that_kills_its_worker_every_time_is_its_error_row(tmp_path: Path)
     assert rows[7] == {"i": 7, "error": "WorkerDied: the worker process running it died (killed by SIGKILL), "
                                          "2 times"}
     assert rows[:7] + rows[8:] == [{"i": i} for i in range(200) if i != 7]
+
+
+def test_runs_that_kill_every_worker_end_as_error_rows_without_retrying_each(tmp_path: Path,
+                                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """An FMU that crashes every run: after GIVE_UP deaths in a row the rest are error rows at once."""
+    import multiprocessing.context
+
+    from softarm_fmu.studies import procpool
+
+    started: list[int] = []
+    real_start = multiprocessing.context.SpawnProcess.start
+
+    def counting_start(self) -> None:  # noqa: ANN001 - the Process method's signature
+        started.append(1)
+        real_start(self)
+
+    monkeypatch.setattr(multiprocessing.context.SpawnProcess, "start", counting_start)
+    rows = executors.run_tasks(_always_die, list(range(100)), tmp_path / "unused.fmu", init=None,
+                               error_row=_error_row, workers=2, progress=False)
+    assert [r["i"] for r in rows] == list(range(100))
+    assert all(r["error"].startswith("WorkerDied: ") for r in rows)
+    gave_up = [r for r in rows if "3 worker processes in a row died running their runs (killed by SIGKILL)" in r["error"]]
+    assert len(gave_up) >= 90
+    assert len(started) <= 2 + procpool.GIVE_UP  # not two starts for each of the 100 runs
 
 
 def test_an_initialiser_failing_in_a_worker_raises_here(tmp_path: Path) -> None:

@@ -14,7 +14,9 @@ its first chunk:
   counted, and the chunks it held but had not started go back as they were;
 * a run that a worker dies on again becomes its error row, with
   :class:`~softarm_fmu.errors.WorkerDied` naming the exit code or signal;
-* a new worker is started if there is work left.
+* a new worker is started if there is work left;
+* after :data:`GIVE_UP` workers in a row died running a chunk, none finishing one in between
+  (an FMU that crashes on every run), every run not yet finished is its error row.
 
 So a worker killed from outside costs one chunk's re-run and changes no row, and a run that kills
 its worker every time is found and reported without losing the others.  An initialiser that raises
@@ -34,12 +36,15 @@ from typing import Any, Callable, Sequence
 
 from ..errors import SoftArmError, WorkerDied
 
-__all__ = ["PREFETCH", "RETRIES", "run_chunks"]
+__all__ = ["GIVE_UP", "PREFETCH", "RETRIES", "run_chunks"]
 
 #: Chunks a worker holds at a time: the one it runs and the next.
 PREFETCH = 2
 #: Times a run is run again after a worker died on it (then it is its error row).
 RETRIES = 1
+#: Workers in a row that die running a chunk, none finishing one in between, after which the
+#: rest of the study is error rows (an FMU that crashes every run: not twice every run's start).
+GIVE_UP = 3
 
 Chunk = Sequence[tuple[int, Any]]  # (task index, task)
 
@@ -112,6 +117,7 @@ def run_chunks(chunks: Sequence[Chunk], fn: Callable, error_row: Callable, init_
     queue: deque[int] = deque(range(len(work)))
     deaths: dict[int, int] = {}
     pool: list[_Worker] = []
+    streak = 0  # workers that died running a chunk since a chunk was last finished
 
     def start() -> _Worker:
         parent, child = ctx.Pipe()
@@ -133,11 +139,26 @@ def run_chunks(chunks: Sequence[Chunk], fn: Callable, error_row: Callable, init_
                 return
             w.sent.append(queue.popleft())
 
+    def give_up(code: int | None) -> None:
+        exc = WorkerDied(f"{streak} worker processes in a row died running their runs ({_exit_text(code)}), "
+                         "none finishing one in between: this run was not run")
+        for x in pool:  # what the others hold becomes error rows too
+            x.process.terminate()
+            x.process.join()
+            queue.extend(x.sent)
+        pool.clear()
+        for cid in queue:
+            for i, task in work[cid]:
+                deliver(i, error_row(task, exc))
+        queue.clear()
+
     def died(w: _Worker) -> None:
+        nonlocal streak
         pool.remove(w)
         w.conn.close()
         w.process.join()
         if w.sent:
+            streak += 1
             running = w.sent.popleft()
             queue.extendleft(reversed(w.sent))  # held, not started: as they were
             n = deaths.get(running, 0) + 1
@@ -157,6 +178,9 @@ def run_chunks(chunks: Sequence[Chunk], fn: Callable, error_row: Callable, init_
             else:
                 deaths[running] = n
                 queue.appendleft(running)
+            if streak >= GIVE_UP:
+                give_up(w.process.exitcode)
+                return
         if queue and len(pool) < workers:
             feed(start())
 
@@ -181,6 +205,7 @@ def run_chunks(chunks: Sequence[Chunk], fn: Callable, error_row: Callable, init_
                         raise msg[1]
                     cid, rows = msg
                     w.sent.popleft()
+                    streak = 0
                     for i, row in rows:
                         deliver(i, row)
                     feed(w)
