@@ -8,7 +8,8 @@ its obstacles), :mod:`softarm_fmu.evaluation.metrics_kernel` (its per-sample met
 (:func:`softarm_fmu.resources.compiler`) into ``kernels/`` of the build folder
 (:func:`softarm_fmu.resources.default_build_dir`), named by the digest of its source, the
 headers of its include folders and the command, so a changed source or header is rebuilt and
-processes building at once each rename a whole library into place.
+processes building at once each rename a whole library into place.  :func:`load` builds and loads
+it, or says why it cannot be had here: each kernel module's ``library()`` and ``status()``.
 """
 from __future__ import annotations
 
@@ -18,12 +19,12 @@ import shlex
 import subprocess
 import tempfile
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from .errors import BuildError
 from .resources import compiler, default_build_dir, fmu_src_root
 
-__all__ = ["FLAGS", "build", "kernel_source"]
+__all__ = ["FLAGS", "build", "kernel_source", "load"]
 
 #: Compiler flags of every kernel (besides include folders, the source, ``-o`` and ``-lm``):
 #: ``-ffp-contract=off``, no fused multiply-add, so that a kernel repeating numpy's arithmetic
@@ -104,3 +105,21 @@ def build(name: str, include_dirs: Sequence[Path] = (), out_dir: Path | None = N
             except OSError:
                 pass
     return lib
+
+
+def load(name: str, symbols: Sequence[str], include_dirs: Sequence[Path] = (),
+         link: Sequence[str] = ()) -> tuple[Any, str]:
+    """Kernel ``name`` built (:func:`build`) and loaded with :mod:`ctypes`: ``(library, "loaded <path>")``,
+    or ``(None, why not)`` -- no compiler, a compile error, a folder that cannot be written, a library
+    that cannot be loaded or lacks one of ``symbols`` -- as ``"TypeName: message"``, what each kernel
+    module's ``status()`` reports before its callers compute the same values without it."""
+    import ctypes
+
+    try:
+        path = build(name, include_dirs=include_dirs, link=link)
+        lib = ctypes.CDLL(str(path))
+        for sym in symbols:
+            getattr(lib, sym)
+    except (BuildError, OSError, AttributeError) as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+    return lib, f"loaded {path}"

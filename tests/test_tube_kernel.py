@@ -159,6 +159,14 @@ def test_the_library_is_built_once_per_source(tmp_path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == [first.name]  # no temporary file, no older build left
 
 
+def test_a_kernel_lacking_a_symbol_is_not_loaded_and_says_which(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("SOFTARM_BUILD_DIR", str(tmp_path))
+    lib, why = kernel_build.load(tube_kernel.NAME, ("softarm_tube_closest", "softarm_no_such_function"))
+    assert lib is None and why.startswith("AttributeError: ") and "softarm_no_such_function" in why
+    lib, why = kernel_build.load(tube_kernel.NAME, ("softarm_tube_closest",))
+    assert lib is not None and why == f"loaded {next(tmp_path.glob('kernels/tube_closest-*.so'))}"
+
+
 def test_bad_kernel_options_are_refused() -> None:
     cfg = _smooth(10, 1)
 

@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import BuildError, ParameterError, SoftArmError
-from ..kernel_build import build, kernel_source
+from ..errors import ParameterError, SoftArmError
+from ..kernel_build import kernel_source, load
 
 __all__ = ["NAME", "SPEC_LAYOUT", "library", "sample", "status"]
 
@@ -56,14 +56,12 @@ def library() -> Any:
     if not lib_a.is_file() or not (inc / "numpy" / "random" / "bitgen.h").is_file():
         _status["reason"] = f"numpy's C random library is not installed here ({lib_a})"
         return None
-    try:
-        path = build(NAME, include_dirs=[kernel_source(NAME).parent, inc],
-                     link=[str(lib_a), f"-DSOFTARM_NUMPY_VERSION=\"{np.__version__}\""])
-        lib = ctypes.CDLL(str(path))
-        fn, n_spec = lib.softarm_env_sample, lib.softarm_env_spec_doubles
-    except (BuildError, OSError, AttributeError) as exc:
-        _status["reason"] = f"{type(exc).__name__}: {exc}"
+    lib, _status["reason"] = load(NAME, ("softarm_env_sample", "softarm_env_spec_doubles", "softarm_env_probe"),
+                                  include_dirs=[kernel_source(NAME).parent, inc],
+                                  link=[str(lib_a), f"-DSOFTARM_NUMPY_VERSION=\"{np.__version__}\""])
+    if lib is None:
         return None
+    fn, n_spec = lib.softarm_env_sample, lib.softarm_env_spec_doubles
     P, I = ctypes.c_void_p, ctypes.c_int
     fn.restype = I
     fn.argtypes = [P, I, P, I, P, I, P, P, I, I, P, P, P, P]
@@ -72,7 +70,6 @@ def library() -> Any:
         _status["reason"] = (f"numpy's C random library ({lib_a}) does not draw as numpy.random.Generator "
                              f"{np.__version__} does here: the environments are drawn in Python")
         return None
-    _status["reason"] = f"loaded {path}"
     _status["spec_doubles"] = int(n_spec())
     return fn
 

@@ -27,8 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import BuildError
-from ..kernel_build import build
+from ..kernel_build import load
 
 __all__ = ["NAME", "Trajectory", "library", "status", "trajectory"]
 
@@ -42,17 +41,14 @@ _status: dict[str, Any] = {}
 @functools.lru_cache(maxsize=1)
 def library() -> Any:
     """The loaded kernel function (built if needed), or ``None`` (see :func:`status`)."""
-    try:
-        path = build(NAME)
-        fn = ctypes.CDLL(str(path)).softarm_trajectory_metrics
-    except (BuildError, OSError, AttributeError) as exc:
-        _status["reason"] = f"{type(exc).__name__}: {exc}"
+    lib, _status["reason"] = load(NAME, ("softarm_trajectory_metrics",))
+    if lib is None:
         return None
+    fn = lib.softarm_trajectory_metrics
     fn.restype = ctypes.c_int
     P = ctypes.c_void_p  # the arrays' addresses (from their __array_interface__: cheaper than data_as)
     fn.argtypes = [ctypes.c_long, P, ctypes.c_double, ctypes.c_double, ctypes.c_long, P, P, ctypes.c_double,
                    ctypes.c_double, ctypes.c_long, P, P, P, P, P, P, P, P, P, P, P, P, P]
-    _status["reason"] = f"loaded {path}"
     return fn
 
 

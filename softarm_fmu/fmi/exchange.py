@@ -19,7 +19,7 @@ import ctypes
 import functools
 from typing import TYPE_CHECKING, Any
 
-from ..errors import BuildError, ParameterError
+from ..errors import ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .instance import FMUInstance
@@ -76,21 +76,17 @@ _status: dict[str, str] = {}
 def library() -> Any:
     """The loaded kernel (built if needed: ``softarm_exchange``, ``softarm_pair_run``), or ``None``
     (see :func:`status`)."""
-    from ..kernel_build import build
+    from ..kernel_build import load
     from ..resources import fmi_headers_dir
 
-    try:
-        path = build(NAME, include_dirs=[fmi_headers_dir()])
-        lib = ctypes.CDLL(str(path))
-        ex, pair = lib.softarm_exchange, lib.softarm_pair_run
-    except (BuildError, OSError, AttributeError) as exc:
-        _status["reason"] = f"{type(exc).__name__}: {exc}"
+    lib, _status["reason"] = load(NAME, ("softarm_exchange", "softarm_pair_run"), include_dirs=[fmi_headers_dir()])
+    if lib is None:
         return None
+    ex, pair = lib.softarm_exchange, lib.softarm_pair_run
     ex.restype = ctypes.c_int
     ex.argtypes = [ctypes.POINTER(_Struct), ctypes.c_double, ctypes.c_double]
     pair.restype = ctypes.c_int
     pair.argtypes = [ctypes.POINTER(_PairStruct), ctypes.c_long]
-    _status["reason"] = f"loaded {path}"
     return lib
 
 

@@ -28,8 +28,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..errors import BuildError
-from ..kernel_build import build, kernel_source
+from ..kernel_build import kernel_source, load
 
 __all__ = ["KIND_BOX", "KIND_RECT", "KIND_SPHERE", "NAME", "PAR", "library", "obstacle_parameters", "pack",
            "path_segments", "row_min", "signed_distances", "status"]
@@ -48,19 +47,15 @@ _ZEROS = (0.0,) * PAR
 @functools.lru_cache(maxsize=1)
 def library() -> Any:
     """The loaded kernel (built if needed), or ``None`` if it cannot be had here (see :func:`status`)."""
-    try:
-        path = build(NAME, include_dirs=[kernel_source(NAME).parent])  # obstacle_geometry.h
-        lib = ctypes.CDLL(str(path))
-        sd, seg = lib.softarm_signed_distances, lib.softarm_path_segments
-    except (BuildError, OSError, AttributeError) as exc:
-        _status["reason"] = f"{type(exc).__name__}: {exc}"
+    lib, _status["reason"] = load(NAME, ("softarm_signed_distances", "softarm_path_segments", "softarm_row_min"),
+                                  include_dirs=[kernel_source(NAME).parent])  # obstacle_geometry.h
+    if lib is None:
         return None
-    sd.restype = seg.restype = ctypes.c_int
+    sd, seg, rmin = lib.softarm_signed_distances, lib.softarm_path_segments, lib.softarm_row_min
+    sd.restype = seg.restype = rmin.restype = ctypes.c_int
     sd.argtypes = [ctypes.c_long, _P, _P, ctypes.c_long, _P, ctypes.c_double, _P]
-    lib.softarm_row_min.restype = ctypes.c_int
-    lib.softarm_row_min.argtypes = [ctypes.c_long, ctypes.c_long, _P, _P]
     seg.argtypes = [ctypes.c_long, _P, ctypes.c_long, _P, _P, _P, ctypes.c_double, ctypes.c_double, _P, _P]
-    _status["reason"] = f"loaded {path}"
+    rmin.argtypes = [ctypes.c_long, ctypes.c_long, _P, _P]
     return lib
 
 

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import BuildError, ParameterError
-from ..kernel_build import build, kernel_source
+from ..kernel_build import kernel_source, load
 
 __all__ = ["KIND_BOX", "KIND_RECT", "NAME", "PAR", "closest", "drift", "library", "lower_bounds", "source_path",
            "status"]
@@ -59,14 +59,11 @@ def source_path() -> Path:
 @functools.lru_cache(maxsize=1)
 def library() -> Any:
     """The loaded kernel (built if needed), or ``None`` if it cannot be had here (see :func:`status`)."""
-    try:
-        path = build(NAME)
-        lib = ctypes.CDLL(str(path))
-        fn = lib.softarm_tube_closest
-        bounds = lib.softarm_tube_bounds  # the same library's bound, for lower_bounds
-    except (BuildError, OSError, AttributeError) as exc:
-        _status["reason"] = f"{type(exc).__name__}: {exc}"
+    lib, _status["reason"] = load(NAME, ("softarm_tube_closest", "softarm_tube_bounds", "softarm_tube_drift"))
+    if lib is None:
         return None
+    fn = lib.softarm_tube_closest
+    bounds = lib.softarm_tube_bounds  # the same library's bound, for lower_bounds
     fn.restype = ctypes.c_int
     fn.argtypes = [ctypes.c_long, _P, _P, _P, _P, _P, ctypes.c_long, _P, _P, ctypes.c_double, ctypes.c_double,
                    ctypes.c_long, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, _P, _P,
@@ -76,7 +73,6 @@ def library() -> Any:
     drift = lib.softarm_tube_drift
     drift.restype = ctypes.c_double
     drift.argtypes = [_D] * 5
-    _status["reason"] = f"loaded {path}"
     _status["bounds"] = bounds
     _status["drift"] = drift
     return fn
