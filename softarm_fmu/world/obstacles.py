@@ -371,30 +371,30 @@ class Rectangle(Obstacle):
         a, b = 0.5 * self.size
         return self.center + (_RECT_SU * a)[:, None] * self.u + (_RECT_SV * b)[:, None] * self.v
 
+    def _in_plane(self, p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The in-plane coordinates of points ``p`` (..., 3) clamped to the rectangle, written out per
+        coordinate ((dx ux + dy uy) + dz uz, not ``d @ u``: BLAS rounds a row by its kernel and the
+        number of rows), so each point's value is the same in any batch, on any machine, and in the
+        compiled kernel (softarm_fmu.world.distance_kernel); np.minimum(np.maximum(.)): np.clip's
+        values without its dispatch."""
+        cx, cy, cz, ux, uy, uz, vx, vy, vz = self._cuv
+        dx, dy, dz = p[..., 0] - cx, p[..., 1] - cy, p[..., 2] - cz
+        ha, hb = self._h
+        return (np.minimum(np.maximum(dx * ux + dy * uy + dz * uz, -ha), ha),
+                np.minimum(np.maximum(dx * vx + dy * vy + dz * vz, -hb), hb))
+
     def closest_point(self, points: ArrayLike) -> NDArray[np.float64]:
-        p = np.asarray(points, dtype=float)
-        d = p - self.center
-        ux, uy, uz, vx, vy, vz = self._cuv[3:]
-        ha, hb = self._h  # np.minimum(np.maximum(.)): np.clip's values, without its dispatch
-        # the in-plane coordinates as signed_distance computes them (no BLAS: the same in any batch)
-        a = np.minimum(np.maximum(d[..., 0] * ux + d[..., 1] * uy + d[..., 2] * uz, -ha), ha)
-        b = np.minimum(np.maximum(d[..., 0] * vx + d[..., 1] * vy + d[..., 2] * vz, -hb), hb)
+        a, b = self._in_plane(np.asarray(points, dtype=float))
         return self.center + a[..., None] * self.u + b[..., None] * self.v
 
     def _segment_frame(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool]:
         return self.center, np.array([self.u, self.v, self.normal]), np.array([*self._h, 0.0]), False
 
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64] | float:
-        # norm(p - closest_point(p)) written out per coordinate, the in-plane coordinates too
-        # ((dx ux + dy uy) + dz uz, not ``d @ u``: BLAS rounds a row by its kernel and the
-        # number of rows), so each point's value is the same in any batch, on any machine,
-        # and in the compiled kernel (softarm_fmu.world.distance_kernel)
+        # norm(p - closest_point(p)) written out per coordinate, as _in_plane is
         p = _points(points)
         cx, cy, cz, ux, uy, uz, vx, vy, vz = self._cuv
-        dx, dy, dz = p[..., 0] - cx, p[..., 1] - cy, p[..., 2] - cz
-        ha, hb = self._h
-        a = np.minimum(np.maximum(dx * ux + dy * uy + dz * uz, -ha), ha)
-        b = np.minimum(np.maximum(dx * vx + dy * vy + dz * vz, -hb), hb)
+        a, b = self._in_plane(p)
         return norm3(p[..., 0] - (cx + a * ux + b * vx), p[..., 1] - (cy + a * uy + b * vy),
                      p[..., 2] - (cz + a * uz + b * vz))
 
