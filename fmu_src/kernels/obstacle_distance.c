@@ -43,8 +43,10 @@ int softarm_row_min(long rows, long len, const double *a, double *out) {
     for (long r = 0; r < rows; ++r) {
         const double *x = a + r * len;
         double m = x[0];
-        for (long j = 1; j < len; ++j) m = x[j] < m ? x[j] : m;
-        for (long j = 0; j < len; ++j) other |= x[j] != x[j];
+        for (long j = 0; j < len; ++j) {
+            other |= x[j] != x[j]; /* a NaN */
+            m = x[j] < m ? x[j] : m;
+        }
         other |= m == 0.0;
         out[r] = m;
     }

@@ -341,6 +341,23 @@ static int by_bound(const void *pa, const void *pb) {
     return (a->lb > b->lb) - (a->lb < b->lb);
 }
 
+/* How far the arc of configuration b strays from that of configuration a: every point of b's arc is
+ * within this distance of a point of a's arc, so b's distance to an obstacle is at least a's less
+ * it (the distance is 1-Lipschitz).  With p(s) = (bx + rho(s) cos phi, by + rho(s) sin phi, z(s))
+ * and (rho, z)(s) = int_0^s (sin kappa t, cos kappa t) dt, the point s of both arcs (s up to the
+ * shorter length) is apart by at most |d base| + (s^2 / 2) |d kappa| (the derivative of (rho, z)
+ * in kappa is at most int_0^s t dt) + rho_a(s) |d phi| (rho_a(s) <= min(s, kappa_a s^2 / 2));
+ * b's points past a's length are within their arc length of b's point there.  L, the longer
+ * length, bounds s.  With a relative and an absolute slack far above the rounding of the points. */
+static double drift(const double *bx, const double *by, const double *kappa, const double *phi,
+                    const double *l, long a, long b) {
+    double L = dmax(l[a], l[b]);
+    double rho = dmin(L, 0.5 * kappa[a] * L * L);
+    double d = hypot(bx[b] - bx[a], by[b] - by[a]) + 0.5 * L * L * fabs(kappa[b] - kappa[a]) +
+               rho * fabs(phi[b] - phi[a]) + dmax(l[b] - l[a], 0.0);
+    return d * (1.0 + 1e-9) + 1e-12 * (1.0 + fabs(bx[a]) + fabs(by[a]) + L);
+}
+
 /* The closest approach per obstacle over P configurations.
  *
  * Obstacle m (kind[m] TC_RECT or TC_BOX, parameters par[TC_PAR m ...]) gets best_v[m] = the
@@ -350,23 +367,6 @@ static int by_bound(const void *pa, const void *pb) {
  * distance, +inf without spheres).  hint: a configuration sampled first (-1: none; any
  * value gives the same result).  n_coarse: samples of the coarse pass (every 4th of
  * n_samples), 0 for none.  Returns 0, or -1 if memory ran out (nothing is then written). */
-/* How far the arc of configuration b strays from that of configuration a: every point of b's arc is
- * within this distance of a point of a's arc, so b's distance to an obstacle is at least a's less
- * it (the distance is 1-Lipschitz).  With p(s) = (bx + rho(s) cos phi, by + rho(s) sin phi, z(s))
- * and (rho, z)(s) = int_0^s (sin kappa t, cos kappa t) dt, the point s of both arcs (s up to the
- * shorter length) is apart by at most |d base| + (s^2 / 2) |d kappa| (the derivative of (rho, z)
- * in kappa is at most int_0^s t dt) + rho_a(s) |d phi| (rho_a(s) <= min(s, kappa_a s^2 / 2));
- * b's points past a's length are within their arc length of b's point there.  L, the longer
- * length, bounds s.  With a relative and an absolute slack far above the rounding of the points. */
-static double drift(const double *bx, const double *by, const double *kappa, const double *l, long a,
-                    double phi_a, long b, double phi_b) {
-    double L = dmax(l[a], l[b]);
-    double rho = dmin(L, 0.5 * kappa[a] * L * L);
-    double d = hypot(bx[b] - bx[a], by[b] - by[a]) + 0.5 * L * L * fabs(kappa[b] - kappa[a]) +
-               rho * fabs(phi_b - phi_a) + dmax(l[b] - l[a], 0.0);
-    return d * (1.0 + 1e-9) + 1e-12 * (1.0 + fabs(bx[a]) + fabs(by[a]) + L);
-}
-
 int softarm_tube_closest(long P, const double *bx, const double *by, const double *kappa, const double *phi,
                          const double *l, long M, const int *kind, const double *par, double r,
                          double upper, long hint, int n_samples, int n_coarse, int n_brackets, double tol,
@@ -417,7 +417,7 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
             if (!n_coarse) continue;
             long a = anchor[m];
             if (a >= 0) {
-                double implied = cand[m * P + a].lb - drift(bx, by, kappa, l, a, phi[a], k, phi[k]);
+                double implied = cand[m * P + a].lb - drift(bx, by, kappa, phi, l, a, k);
                 if (implied > upper + margin) {
                     cd->lb = implied;
                     continue;
@@ -475,7 +475,7 @@ int softarm_tube_closest(long P, const double *bx, const double *by, const doubl
 /* drift() of configuration 1 from configuration 0 of the caller's two-element arrays (for tests). */
 double softarm_tube_drift(const double *bx, const double *by, const double *kappa, const double *phi,
                           const double *l) {
-    return drift(bx, by, kappa, l, 0, phi[0], 1, phi[1]);
+    return drift(bx, by, kappa, phi, l, 0, 1);
 }
 
 /* The lower bound softarm_tube_closest proves for each of P configurations over one obstacle
