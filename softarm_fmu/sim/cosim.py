@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol, Sequence
@@ -194,14 +195,21 @@ class CosimResult:
     plant_values: dict[str, list[float]] = field(default_factory=dict)
 
 
+#: The loaded FMUs that passed :func:`check_interface` (a loaded FMU's variables do not change):
+#: a study's thousands of runs of one FMU check it once (70 us a run).
+_INTERFACE_OK: "weakref.WeakSet[FMUFile]" = weakref.WeakSet()
+
+
 def check_interface(fmu: FMUFile) -> None:
-    """Check that ``fmu`` has the variables the master uses.
+    """Check that ``fmu`` has the variables the master uses (once per loaded FMU).
 
     Raises
     ------
     FMUError
         Naming every missing or mistyped variable and the expected interface.
     """
+    if fmu in _INTERFACE_OK:
+        return
     problems = []
     for name in (*RECORDED, INPUT, *PLANT_PARAMETERS):
         try:
@@ -226,6 +234,7 @@ def check_interface(fmu: FMUFile) -> None:
             + f". Expected Float64 outputs {list(RECORDED)}, input {INPUT!r}[6] and parameters "
             f"{list(PLANT_PARAMETERS)}"
         )
+    _INTERFACE_OK.add(fmu)
 
 
 def _check_controller(fmu: FMUFile, ctrl: Any) -> tuple[str, ...]:
