@@ -3,7 +3,7 @@
 Its answer is checked against numpy's ``tube_closest`` (which ``tests/test_clearance.py`` checks
 against the full computation and brute force) on smooth recordings like the bench's and on
 random configurations, with spheres, plates and boxes, collisions, straight arcs and every
-sampling option: bit for bit where numpy's ``sin``/``cos`` are the C library's (they are on
+sampling option: bit for bit where numpy's ``sin``/``cos``/``arctan2`` are the C library's (they are on
 the project's machines; elsewhere to 1e-12).  Also: a machine without a compiler falls back to
 numpy with the reason stated, and bad options are refused by name.
 """
@@ -25,8 +25,10 @@ from test_clearance import _recording as _scattered  # random configurations, st
 
 def _trig_is_libm() -> bool:
     x = np.random.default_rng(0).uniform(-4.0, 4.0, 20_000)
+    y = np.random.default_rng(1).uniform(-4.0, 4.0, 20_000)
     return bool(np.array_equal(np.sin(x), [math.sin(v) for v in x])
-                and np.array_equal(np.cos(x), [math.cos(v) for v in x]))
+                and np.array_equal(np.cos(x), [math.cos(v) for v in x])
+                and np.array_equal(np.arctan2(y, x), [math.atan2(a, b) for a, b in zip(y, x)]))
 
 
 SAME_TRIG = _trig_is_libm()
@@ -256,3 +258,77 @@ def test_any_hint_gives_the_same_closest_approach(seed: int) -> None:
     want = tube_closest(*cfg, obs, 0.015, kernel="numpy")
     for hint in (None, -1, 0, want[1], 299, 10_000):
         assert tube_closest(*cfg, obs, 0.015, kernel="c", hint=hint) == want, hint
+
+
+def _recorded(T: int, seed: int, K: int = 11) -> tuple[np.ndarray, ...]:
+    """A recording's arrays: q (T, 6) holding the base, kappa, length and the backbone (T, K, 3)
+    on the arc, whose bending plane is that of the configurations."""
+    from softarm_fmu.world.clearance import arc_points
+
+    bx, by, kappa, phi, l = _smooth(T, seed)
+    q = np.random.default_rng(seed).uniform(-1.0, 1.0, (T, 6))
+    q[:, 0], q[:, 1] = bx, by
+    s = l[:, None] * np.linspace(0.0, 1.0, K)[None, :]
+    body = arc_points(bx[:, None], by[:, None], kappa[:, None], phi[:, None], s)
+    return q, kappa, l, phi, np.ascontiguousarray(body)
+
+
+def _recording_closest(q, kappa, l, phi, body, obs, r, hint=None):
+    from softarm_fmu.world import clearance
+
+    return tube_kernel.recording(q, kappa, l, phi, body, obs, r, hint, 33, clearance._coarse_samples(33), 2, 1e-10,
+                                 clearance._CLOSEST_MARGIN)
+
+
+@pytest.mark.parametrize("only_spheres", [False, True])
+@pytest.mark.parametrize("seed", range(8))
+def test_a_recording_in_one_call_is_numpys_closest_approach(seed: int, only_spheres: bool) -> None:
+    """The configurations taken from the recording's arrays (the bending plane from the backbone, as
+    metrics.recorded_phi takes it, or the recorded one), the spheres in closed form, the rest searched:
+    numpy's tube_closest of the same configurations, with any hint."""
+    q, kappa, l, phi, body = _recorded(250, 200 + seed)
+    obs = [ob for ob in _obstacles(200 + seed, True) if isinstance(ob, Sphere) or not only_spheres]
+    if not obs:
+        obs = [Sphere([0.05, -0.02, 0.2], 0.03)]
+    if not only_spheres:
+        obs.append(Sphere([0.0, 0.0, 0.15], 0.02))  # the spheres' bound and the search's results together
+    from_body = np.arctan2(body[:, -1, 1] - body[:, 0, 1], body[:, -1, 0] - body[:, 0, 0])
+    for r in (0.0, 0.015):
+        want = tube_closest(q[:, 0], q[:, 1], kappa, from_body, l, obs, r, kernel="numpy")
+        for hint in (None, 0, want[1]):
+            _same(_recording_closest(q, kappa, l, None, body, obs, r, hint), want)
+        _same(_recording_closest(q, kappa, l, phi, None, obs, r),
+              tube_closest(q[:, 0], q[:, 1], kappa, phi, l, obs, r, kernel="numpy"))
+
+
+def test_a_recording_the_search_refuses_is_left_to_it() -> None:
+    """A NaN, a negative curvature or length, another obstacle class, mismatched shapes: ``None``, so
+    that tube_closest computes or names the value; the run's metrics then say what was wrong."""
+    from softarm_fmu.evaluation.metrics import tube_contact
+    from softarm_fmu.sim.cosim import Recording
+
+    q, kappa, l, phi, body = _recorded(60, 3)
+    obs = _obstacles(3, True)
+    assert _recording_closest(q, kappa, l, phi, None, obs, 0.01) is not None
+    for name, at in (("kappa", 7), ("l", 7), ("q", (7, 0)), ("q", (7, 1)), ("body", (7, -1, 1))):
+        arrays = {"q": q.copy(), "kappa": kappa.copy(), "l": l.copy(), "body": body.copy()}
+        arrays[name][at] = math.nan  # the base, the curvature, the length, the backbone's end (its plane)
+        assert _recording_closest(arrays["q"], arrays["kappa"], arrays["l"], None, arrays["body"], obs, 0.01) is None
+    assert _recording_closest(q, -kappa, l, phi, None, obs, 0.01) is None
+    assert _recording_closest(q, kappa, -l, phi, None, obs, 0.01) is None
+    assert _recording_closest(q, kappa[:-1], l, phi, None, obs, 0.01) is None
+
+    class Odd(Sphere):
+        pass
+
+    odd = [Odd([0.0, 0.0, 0.1], 0.02), *obs]  # a subclass: computed as its class, as tube_closest does
+    _same(_recording_closest(q, kappa, l, phi, None, odd, 0.01),
+          tube_closest(q[:, 0], q[:, 1], kappa, phi, l, odd, 0.01, kernel="numpy"))
+    assert _recording_closest(q, kappa, l, phi, None, [object(), *obs], 0.01) is None
+    bad = kappa.copy()
+    bad[5] = -1.0
+    n = len(kappa)
+    rec = Recording(np.arange(n) * 0.01, {"q": q, "kappa": bad, "length": l, "body": body,
+                                          "x_tip": body[:, -1, :].copy()}, n)
+    with pytest.raises(ParameterError, match="kappa must be >= 0"):
+        tube_contact(rec, obs, 0.01, 0.01)

@@ -501,3 +501,156 @@ int softarm_tube_bounds(long P, const double *bx, const double *by, const double
     free(f);
     return 0;
 }
+
+/* ---- a recording in one call: configurations, spheres and the search -------------------------- */
+
+#define TC_SPHERE 0
+static const double TWO_PI = 0x1.921fb54442d18p+2; /* 2.0 * math.pi */
+
+/* x * x, numpy's `x ** 2` */
+static double sq(double x) { return x * x; }
+
+/* The arc's closest point to the sphere (centre c, radius rad) of configuration (bx, by, kappa,
+ * phi, l): clearance._sphere_min's operations on one configuration; its distance, and s into *s. */
+static double sphere_min(const double *c, double rad, double bx, double by, double kappa, double phi, double l,
+                         double *s_out) {
+    config cf = {bx, by, kappa, cos(phi), sin(phi), l};
+    double wx = c[0] - bx, wy = c[1] - by, wz = c[2];
+    double xp = wx * cf.cphi + wy * cf.sphi;
+    double zp = wz + 0.0 * bx;
+    double th_end = kappa * l;
+    double alpha = atan2(kappa * zp, 1.0 - kappa * xp);
+    int tiny = kappa < KAPPA_TINY;
+    double ksafe = tiny ? 1.0 : kappa;
+    double s_a = tiny ? zp : alpha / ksafe;
+    double s_b = tiny ? INFINITY : (alpha + TWO_PI) / ksafe;
+    int in_a = (alpha >= 0.0) && (s_a <= l) && (s_a >= 0.0);
+    int in_b = (alpha < 0.0) && (alpha + TWO_PI <= th_end) && !tiny;
+    double x1, y1, z1;
+    arc_xyz(&cf, l, &x1, &y1, &z1);
+    double d0 = sq(bx - c[0]) + sq(by - c[1]) + sq(0.0 * bx - c[2]);
+    double d1 = sq(x1 - c[0]) + sq(y1 - c[1]) + sq(z1 - c[2]);
+    double s = in_a ? s_a : (in_b ? s_b : (d1 < d0 ? l : 0.0));
+    s = s > 0.0 ? s : 0.0; /* np.clip(s, 0.0, l): numpy's maximum, then minimum */
+    s = s < l ? s : l;
+    double X, Y, Z;
+    arc_xyz(&cf, s, &X, &Y, &Z);
+    *s_out = s;
+    return sqrt(sq(X - c[0]) + sq(Y - c[1]) + sq(Z - c[2])) - rad;
+}
+
+/* The tube's closest approach over a recording, as clearance.tube_closest computes it from the
+ * recorded arrays (metrics.tube_contact): the configurations are the recording's (base q[k, 0:2]
+ * of rows q_stride doubles apart, kappa[k], l[k], and the bending plane phi[k], or where phi is
+ * NULL atan2 of the last backbone point's offset from the first, body[k] holding K points:
+ * metrics.recorded_phi); the spheres in closed form at every configuration, the upper bound of
+ * the search over the others (kind TC_RECT or TC_BOX) by softarm_tube_closest; of all obstacles
+ * the smallest distance - r, the first configuration and then obstacle among equal ones.
+ * Into out[0] that value (+inf if none is finite), out[1] its arc length, km[0] its
+ * configuration and km[1] its obstacle.  Returns 0; 1 if a configuration value is not finite or
+ * kappa or l is negative, or P < 1 (the caller's checks name it; nothing is written); -1 if memory
+ * ran out. */
+int softarm_tube_recording(long P, const double *q, long q_stride, const double *kappa, const double *l,
+                           const double *phi, const double *body, long K, long M, const int *kind,
+                           const double *par, double r, long hint, int n_samples, int n_coarse, int n_brackets,
+                           double tol, double margin, double *out, long *km) {
+    if (P < 1 || (phi == NULL && K < 1)) return 1;
+    double *cf = malloc((size_t)(3 * P) * sizeof *cf);
+    double *v = malloc((size_t)(M > 0 ? 3 * M : 1) * sizeof *v);
+    long *kk = malloc((size_t)(M > 0 ? 2 * M : 1) * sizeof *kk);
+    int *okind = malloc((size_t)(M > 0 ? M : 1) * sizeof *okind);
+    double *opar = malloc((size_t)(M > 0 ? TC_PAR * M : 1) * sizeof *opar);
+    int rc = 0;
+    if (!cf || !v || !kk || !okind || !opar) {
+        rc = -1;
+        goto done;
+    }
+    double *bx = cf, *by = cf + P, *ph = cf + 2 * P;
+    for (long k = 0; k < P; k++) {
+        bx[k] = q[k * q_stride];
+        by[k] = q[k * q_stride + 1];
+        if (phi != NULL) {
+            ph[k] = phi[k];
+        } else {
+            const double *b0 = body + 3 * K * k, *b1 = b0 + 3 * (K - 1);
+            ph[k] = atan2(b1[1] - b0[1], b1[0] - b0[0]);
+        }
+        if (!(isfinite(bx[k]) && isfinite(by[k]) && isfinite(kappa[k]) && isfinite(ph[k]) && isfinite(l[k])) ||
+            kappa[k] < 0.0 || l[k] < 0.0) {
+            rc = 1;
+            goto done;
+        }
+    }
+    double *vs = v, *ss = v + M, *vo = v + 2 * M;
+    long *ks = kk, *ko = kk + M;
+    double upper = INFINITY;
+    long n_other = 0;
+    for (long m = 0; m < M; m++) {
+        vs[m] = INFINITY;
+        ks[m] = -1;
+        ss[m] = 0.0;
+        if (kind[m] != TC_SPHERE) {
+            okind[n_other] = kind[m];
+            for (int j = 0; j < TC_PAR; j++) opar[TC_PAR * n_other + j] = par[TC_PAR * m + j];
+            n_other++;
+            continue;
+        }
+        const double *c = par + TC_PAR * m;
+        for (long k = 0; k < P; k++) { /* the first smallest distance - r; the smallest distance for `upper` */
+            double s, dm = sphere_min(c, c[3], bx[k], by[k], kappa[k], ph[k], l[k], &s);
+            double dr = dm - r;
+            if (ks[m] < 0 || dr < vs[m]) {
+                vs[m] = dr;
+                ks[m] = k;
+                ss[m] = s;
+            }
+            upper = dmin(upper, dm);
+        }
+    }
+    if (n_other > 0) {
+        double *so = ss; /* reuse: the others' results are scattered below */
+        double *vtmp = vo;
+        long *ktmp = ko;
+        double *stmp = malloc((size_t)n_other * sizeof *stmp);
+        if (!stmp) {
+            rc = -1;
+            goto done;
+        }
+        int c_rc = softarm_tube_closest(P, bx, by, kappa, ph, l, n_other, okind, opar, r, upper, hint, n_samples,
+                                        n_coarse, n_brackets, tol, margin, vtmp, ktmp, stmp);
+        if (c_rc != 0) {
+            free(stmp);
+            rc = c_rc;
+            goto done;
+        }
+        for (long m = 0, i = 0; m < M; m++) {
+            if (kind[m] == TC_SPHERE) continue;
+            vs[m] = vtmp[i];
+            ks[m] = ktmp[i];
+            so[m] = stmp[i];
+            i++;
+        }
+        free(stmp);
+    }
+    long best = -1;
+    for (long m = 0; m < M; m++) /* the smallest value; among equal ones the first configuration, then obstacle */
+        if (ks[m] >= 0 && (best < 0 || vs[m] < vs[best] || (vs[m] == vs[best] && ks[m] < ks[best]))) best = m;
+    if (best < 0 || !isfinite(vs[best])) {
+        out[0] = INFINITY;
+        out[1] = 0.0;
+        km[0] = 0;
+        km[1] = 0;
+    } else {
+        out[0] = vs[best];
+        out[1] = ss[best];
+        km[0] = ks[best];
+        km[1] = best;
+    }
+done:
+    free(cf);
+    free(v);
+    free(kk);
+    free(okind);
+    free(opar);
+    return rc;
+}

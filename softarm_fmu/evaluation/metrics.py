@@ -329,12 +329,22 @@ def tube_contact(rec: Any, obstacles: Sequence[Any], r: float, dt: float, hint: 
     """
     if not obstacles or rec.n == 0:
         return None
-    from ..world.clearance import tube_closest
+    from ..world import clearance, tube_kernel
 
     q = np.asarray(rec.q, dtype=float)
     L = np.asarray(rec.length, dtype=float)
-    dmin, k, m, s = tube_closest(q[:, 0], q[:, 1], np.asarray(rec.kappa, dtype=float), recorded_phi(rec), L,
-                                 list(obstacles), float(r), hint=hint)
+    kappa = np.asarray(rec.kappa, dtype=float)
+    ch = getattr(rec, "channels", None)
+    phi = ch["phi"] if ch is not None and "phi" in ch else None
+    n_samples = 33  # tube_closest's defaults
+    # the recording's configurations, spheres and search in one compiled call where it applies
+    got = tube_kernel.recording(q, kappa, L, phi, rec.body if phi is None else None, list(obstacles), float(r),
+                                hint, n_samples, clearance._coarse_samples(n_samples), 2, 1e-10,
+                                clearance._CLOSEST_MARGIN)
+    if got is None:
+        got = clearance.tube_closest(q[:, 0], q[:, 1], kappa, recorded_phi(rec), L, list(obstacles), float(r),
+                                     n_samples=n_samples, hint=hint)
+    dmin, k, m, s = got
     sigma = s / float(L[k]) if L[k] > 0 else 0.0
     part = "none" if dmin >= 0.0 else ("tip" if sigma >= 1.0 - 1e-9 else "body")
     return TubeContact(dmin, part, s, sigma, float(k * dt), int(m))
@@ -517,7 +527,8 @@ def compute_metrics(
         if r_l is not None:
             near = d_tip < r_l
             if np.any(near):
-                mean_kappa_near = float(np.mean(np.asarray(rec.kappa)[near]))
+                kn = np.asarray(rec.kappa, dtype=float)[near]
+                mean_kappa_near = float(np.add.reduce(kn)) / kn.size  # np.mean's sum and division
     collision = bool((tip_clear is not None and tip_clear < 0) or (body_clear is not None and body_clear < 0))
     # the sample whose backbone came closest: where the tube's search starts
     hint = int(np.argmin(d_body)) // (np.size(d_body) // n) if distances is not None and n else None

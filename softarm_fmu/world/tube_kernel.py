@@ -36,8 +36,8 @@ import numpy as np
 from ..errors import BuildError, ParameterError
 from ..kernel_build import kernel_source, load
 
-__all__ = ["KIND_BOX", "KIND_RECT", "NAME", "PAR", "closest", "drift", "library", "lower_bounds", "source_path",
-           "status"]
+__all__ = ["KIND_BOX", "KIND_RECT", "NAME", "PAR", "closest", "drift", "library", "lower_bounds", "recording",
+           "source_path", "status"]
 
 #: The kernel's name: ``fmu_src/kernels/tube_closest.c`` (built by :func:`softarm_fmu.kernel_build.build`).
 NAME = "tube_closest"
@@ -59,7 +59,8 @@ def source_path() -> Path:
 @functools.lru_cache(maxsize=1)
 def library() -> Any:
     """The loaded kernel (built if needed), or ``None`` if it cannot be had here (see :func:`status`)."""
-    lib, _status["reason"] = load(NAME, ("softarm_tube_closest", "softarm_tube_bounds", "softarm_tube_drift"))
+    lib, _status["reason"] = load(NAME, ("softarm_tube_closest", "softarm_tube_bounds", "softarm_tube_drift",
+                                         "softarm_tube_recording"))
     if lib is None:
         return None
     fn = lib.softarm_tube_closest
@@ -73,8 +74,14 @@ def library() -> Any:
     drift = lib.softarm_tube_drift
     drift.restype = ctypes.c_double
     drift.argtypes = [_D] * 5
+    rec = lib.softarm_tube_recording
+    rec.restype = ctypes.c_int
+    rec.argtypes = [ctypes.c_long, _P, ctypes.c_long, _P, _P, _P, _P, ctypes.c_long, ctypes.c_long, _P, _P,
+                    ctypes.c_double, ctypes.c_long, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double,
+                    ctypes.c_double, _P, _P]
     _status["bounds"] = bounds
     _status["drift"] = drift
+    _status["recording"] = rec
     return fn
 
 
@@ -160,3 +167,57 @@ def closest(fn: Any, bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.
     if rc != 0:
         raise MemoryError(f"the tube kernel could not allocate its work arrays for {len(cfg[0])} x {M} configurations")
     return v, k.astype(np.intp), s
+
+
+#: The C long array type of the kernels' indices.
+_LONG = np.int_ if ctypes.sizeof(ctypes.c_long) == 8 else np.int32
+
+
+def recording(q: np.ndarray, kappa: np.ndarray, l: np.ndarray, phi: np.ndarray | None, body: np.ndarray | None,
+              obstacles: list[Any], r: float, hint: int | None, n_samples: int, n_coarse: int, n_brackets: int,
+              tol: float, margin: float) -> tuple[float, int, int, float] | None:
+    """:func:`softarm_fmu.world.clearance.tube_closest` of a recording's arrays in one compiled call:
+    ``(distance, k, m, s)``, the same numbers, or ``None`` where it does not apply (the kernel not
+    available, an obstacle that is not a sphere, a rectangle or a box, a value the checks of
+    ``tube_closest`` refuse: then ``tube_closest`` computes it, or names the value).
+
+    The configurations are the recording's: base ``q[:, :2]``, ``kappa``, ``l`` and the bending
+    plane ``phi``, or (``phi`` ``None``) that of the backbone ``body`` (n, K, 3), as
+    :func:`softarm_fmu.evaluation.metrics.recorded_phi` computes it.  The spheres are computed in
+    closed form at every configuration (``clearance._sphere_min``'s operations), the rectangles
+    and boxes by the search of :func:`closest`, with the spheres' smallest distance as its upper bound.
+    """
+    from .distance_kernel import pack
+    from .obstacles import Box, Rectangle, Sphere
+
+    fn = _status.get("recording") if library() is not None else None
+    if fn is None or not all(isinstance(ob, (Sphere, Rectangle, Box)) for ob in obstacles):
+        return None
+    q = np.ascontiguousarray(q, dtype=float)
+    kappa = np.ascontiguousarray(kappa, dtype=float)
+    l = np.ascontiguousarray(l, dtype=float)
+    n = len(kappa)
+    if q.ndim != 2 or q.shape[0] != n or q.shape[1] < 2 or l.shape != (n,) or kappa.shape != (n,):
+        return None
+    if phi is not None:
+        phi = np.ascontiguousarray(phi, dtype=float)
+        if phi.shape != (n,):
+            return None
+        K = 0
+    else:
+        body = np.ascontiguousarray(body, dtype=float)
+        if body.ndim != 3 or body.shape[0] != n or body.shape[2] != 3 or body.shape[1] < 1:
+            return None
+        K = body.shape[1]
+    kind, par = pack(obstacles)
+    out = np.empty(2)
+    km = np.empty(2, dtype=_LONG)
+    rc = fn(n, q.ctypes.data, q.shape[1], kappa.ctypes.data, l.ctypes.data, None if phi is None else phi.ctypes.data,
+            None if body is None or phi is not None else body.ctypes.data, K, len(obstacles), kind.ctypes.data,
+            par.ctypes.data, float(r), -1 if hint is None else int(hint), int(n_samples), int(n_coarse),
+            int(n_brackets), float(tol), float(margin), out.ctypes.data, km.ctypes.data)
+    if rc == -1:
+        raise MemoryError(f"the tube kernel could not allocate its work arrays for {n} x {len(obstacles)} configurations")
+    if rc != 0:
+        return None
+    return float(out[0]), int(km[0]), int(km[1]), float(out[1])
