@@ -171,3 +171,36 @@ def test_without_a_compiler_numpy_computes_and_says_why(no_compiler) -> None:
     rec = _fake_outcome(x, obs).result.rec
     d_tip, d_body = obstacle_clearances(rec, obs, 0.015)
     assert np.array_equal(d_tip, np.array([ob.signed_distance(x) for ob in obs]))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_a_recordings_distances_and_minima_in_one_call_are_numpys(seed: int) -> None:
+    """The tip's and the backbone's distances per obstacle, each sample's closest backbone point
+    per obstacle and both clearances over all obstacles: numpy's reductions of numpy's distances."""
+    obs = _obstacles(seed)
+    x = _walk(seed)
+    body = x[:, None, :] * np.linspace(0.2, 1.0, 11)[None, :, None]
+    got = distance_kernel.recording_distances(obs, x, body, 0.015)
+    d_tip = np.array([ob.signed_distance(x) for ob in obs])
+    d_body = np.array([ob.signed_distance(body.reshape(-1, 3)) - 0.015 for ob in obs]).reshape(len(obs), *body.shape[:2])
+    assert np.array_equal(got.d_tip, d_tip) and np.array_equal(got.d_body, d_body)
+    assert np.array_equal(got.body_per_obstacle, d_body.min(axis=2))
+    assert np.array_equal(got.tip, np.min(d_tip, axis=0))
+    assert np.array_equal(got.body, np.min(d_body, axis=0).min(axis=1))
+
+
+def test_a_recording_with_a_zero_or_a_nan_minimum_is_left_to_numpy() -> None:
+    """A sample touching an obstacle exactly (a zero, whose sign numpy's order of reduction
+    decides), a NaN point, no obstacles, mismatched shapes: ``None``, and the run's outcome then
+    takes numpy's reductions (its metrics are those of the kernel-free path)."""
+    sphere = Sphere(np.array([0.0, 0.0, 0.5]), 0.25)
+    x = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.25], [0.0, 0.0, 0.125]])  # the second touches the sphere
+    body = x[:, None, :] * np.linspace(0.0, 1.0, 5)[None, :, None]
+    assert sphere.signed_distance(x)[1] == 0.0
+    assert distance_kernel.recording_distances([sphere], x, body, 0.015) is None
+    assert distance_kernel.recording_distances([sphere], x + 0.001, body, 0.015) is not None
+    bad = body.copy()
+    bad[1, 2, 0] = math.nan
+    assert distance_kernel.recording_distances([sphere], x + 0.001, bad, 0.015) is None
+    assert distance_kernel.recording_distances([], x + 0.001, body, 0.015) is None
+    assert distance_kernel.recording_distances([sphere], x[:2] + 0.001, body, 0.015) is None

@@ -119,7 +119,8 @@ def test_bench_rows_are_the_same_without_the_kernels(monkeypatch) -> None:
     from softarm_fmu.world import distance_kernel, tube_kernel
 
     bench._init_worker(str(build_fmu(2)), [])
-    tasks = [(s, c, None, d, a) for s, d, a in ((0, "paper", "tip"), (1, "mixed", "body"), (2, "body", "body"))
+    tasks = [(s, c, None, d, a) for s, d, a in ((0, "paper", "tip"), (1, "mixed", "body"), (2, "body", "body"),
+                                                              (3, "clutter", "tip"))
              for c in (*bench.CONTROLLERS, bench.REFERENCE)]
 
     def rows() -> list:

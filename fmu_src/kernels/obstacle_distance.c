@@ -113,3 +113,34 @@ int softarm_path_segments(long n, const double *x, long M, const int *kind, cons
     }
     return 0;
 }
+
+/* A recording's distances to M obstacles in one call: the tip's n samples x (n, 3) into
+ * d_tip[j * n + k] and the backbone's n K points body (n, K, 3), minus r, into
+ * d_body[(j * n + k) * K + i] (softarm_signed_distances of both); each sample's closest backbone
+ * point per obstacle, body_ps[j * n + k] (softarm_row_min), and over all obstacles tip_min[k] and
+ * body_min[k]: numpy's np.min(d_tip, axis=0) and the row minima of np.min(d_body, axis=0), whose
+ * values do not depend on the order of the minima unless a NaN or a zero is among them.  Returns 1
+ * if one is (the caller lets numpy reduce), else 0. */
+int softarm_recording_distances(long M, const int *kind, const double *par, long n, const double *x, long K,
+                                const double *body, double r, double *d_tip, double *d_body, double *body_ps,
+                                double *tip_min, double *body_min) {
+    softarm_signed_distances(M, kind, par, n, x, 0.0, d_tip);
+    softarm_signed_distances(M, kind, par, n * K, body, r, d_body);
+    int other = softarm_row_min(M * n, K, d_body, body_ps);
+    for (long k = 0; k < n; ++k) {
+        tip_min[k] = d_tip[k];
+        body_min[k] = body_ps[k];
+    }
+    for (long j = 1; j < M; ++j) {
+        const double *t = d_tip + j * n, *b = body_ps + j * n;
+        for (long k = 0; k < n; ++k) {
+            tip_min[k] = t[k] < tip_min[k] ? t[k] : tip_min[k];
+            body_min[k] = b[k] < body_min[k] ? b[k] : body_min[k];
+        }
+    }
+    for (long j = 0; j < M * n; ++j)
+        other |= d_tip[j] != d_tip[j];
+    for (long k = 0; k < n; ++k)
+        other |= tip_min[k] == 0.0;
+    return other;
+}

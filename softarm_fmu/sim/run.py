@@ -62,6 +62,9 @@ class RunOutcome:
     #: Per obstacle: ``(d_tip (M, n), d_body (M, n, K))``
     #: (:func:`~softarm_fmu.evaluation.metrics.obstacle_clearances`); ``None`` without obstacles.
     obstacle_distances: tuple[np.ndarray, np.ndarray] | None = None
+    #: ``obstacle_distances[1].min(axis=2)`` (M, n): each sample's closest backbone point per obstacle,
+    #: where the compiled kernel computed it with the distances (else ``None``).
+    obstacle_body_min: np.ndarray | None = None
 
 
 def _load_scenario(scenario: Any) -> Any:
@@ -256,8 +259,16 @@ def _outcome(res: CosimResult, sc: Any, gains: Any, controller: str, extra: dict
              "wall_time_s": res.wall_time_s, **extra}
         return RunOutcome(m, res, sc, gains, controller)
     extra = {**extra, "plant_values": dict(res.plant_values)}  # as the FMU holds them
-    per = obstacle_clearances(rec, sc.obstacles, plant.r) if sc.obstacles else None
-    dist = (np.min(per[0], axis=0), np.min(per[1], axis=0)) if per is not None else None
+    # the distances and their minima in one compiled call where it applies (the same numbers)
+    fused = distance_kernel.recording_distances(sc.obstacles, rec.x_tip, rec.body, plant.r) if sc.obstacles else None
+    if fused is not None:
+        per = (fused.d_tip, fused.d_body)
+        # the backbone's clearance per sample: its smallest value and first sample are those of the
+        # (n, K) minima over the obstacles, all compute_metrics reads of them
+        dist = (fused.tip, fused.body[:, None])
+    else:
+        per = obstacle_clearances(rec, sc.obstacles, plant.r) if sc.obstacles else None
+        dist = (np.min(per[0], axis=0), np.min(per[1], axis=0)) if per is not None else None
     m = compute_metrics(
         rec, res.dt, goals, tol, scenario=sc.name, controller=controller, r=plant.r, l0=plant.l0,
         q_min=plant.q_min, q_max=plant.q_max, r_gl=float(gains.r_gl), r_l=float(gains.r_l),
@@ -265,9 +276,12 @@ def _outcome(res: CosimResult, sc: Any, gains: Any, controller: str, extra: dict
         wall_time_s=res.wall_time_s, extra=extra,
     )
     d_tip = d_body = None
-    if dist is not None:
+    if fused is not None:
+        d_tip, d_body = fused.tip, fused.body
+    elif dist is not None:
         d_tip, d_body = dist[0], distance_kernel.row_min(dist[1])  # np.min(dist[1], axis=1), compiled
-    return RunOutcome(m, res, sc, gains, controller, d_tip=d_tip, d_body=d_body, obstacle_distances=per)
+    return RunOutcome(m, res, sc, gains, controller, d_tip=d_tip, d_body=d_body, obstacle_distances=per,
+                      obstacle_body_min=None if fused is None else fused.body_per_obstacle)
 
 
 def run_scenario(

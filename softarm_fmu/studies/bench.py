@@ -206,7 +206,10 @@ def final_speed(result: Any) -> float | None:
     (``None`` for fewer than two samples): near 0 for a run that stopped short of its goal."""
     x = result.rec.x_tip
     k = min(len(x) - 1, int(round(STALL_TIME_S / result.dt)))
-    return float(np.sum(np.linalg.norm(np.diff(x[-1 - k:], axis=0), axis=1))) / (k * result.dt) if k > 0 else None
+    if k <= 0:
+        return None
+    d = x[-k:] - x[-1 - k:-1]  # np.diff; the row norms as np.linalg.norm(d, axis=1) computes them
+    return float(np.sum(np.sqrt(np.add.reduce(d * d, axis=1)))) / (k * result.dt)
 
 
 #: Environments kept per process by :func:`_environment` (a bench runs each seed 3+ times).
@@ -305,6 +308,7 @@ def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
     body_worst = (math.inf, -1)  # (clearance, backbone index)
     tip_hit = body_hit = False
     per = getattr(outcome, "obstacle_distances", None)
+    body_ps = getattr(outcome, "obstacle_body_min", None) if per is not None else None
     if per is None:
         per = obstacle_clearances(rec, sc.obstacles, r)
     # every obstacle's path segments in one compiled call where it applies (the same numbers)
@@ -312,7 +316,8 @@ def collision_details(outcome: Any, kinds: Sequence[str]) -> dict[str, Any]:
     # the minima of all obstacles at once: each sample's closest backbone point per obstacle, and the
     # deepest tip or body sample (np.argmin's first in (obstacle, sample) order, as a loop over the
     # obstacles keeping the first strictly smaller one finds it)
-    body_ps = distance_kernel.row_min(per[1])  # per[1].min(axis=2), compiled
+    if body_ps is None:
+        body_ps = distance_kernel.row_min(per[1])  # per[1].min(axis=2), compiled
     tip_mins, body_mins = per[0].min(axis=1).tolist(), body_ps.min(axis=1).tolist()
     cand = np.minimum(per[0], body_ps)
     j_w, k_w = divmod(int(np.argmin(cand)), n)

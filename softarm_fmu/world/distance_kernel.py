@@ -24,14 +24,15 @@ from __future__ import annotations
 
 import ctypes
 import functools
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
 from ..kernel_build import kernel_source, load
 
-__all__ = ["KIND_BOX", "KIND_RECT", "KIND_SPHERE", "NAME", "PAR", "library", "obstacle_parameters", "pack",
-           "path_segments", "row_min", "signed_distances", "status"]
+__all__ = ["KIND_BOX", "KIND_RECT", "KIND_SPHERE", "NAME", "PAR", "RecordingDistances", "library",
+           "obstacle_parameters", "pack", "path_segments", "recording_distances", "row_min", "signed_distances",
+           "status"]
 
 #: The kernel's name: ``fmu_src/kernels/obstacle_distance.c``.
 NAME = "obstacle_distance"
@@ -47,12 +48,15 @@ _ZEROS = (0.0,) * PAR
 @functools.lru_cache(maxsize=1)
 def library() -> Any:
     """The loaded kernel (built if needed), or ``None`` if it cannot be had here (see :func:`status`)."""
-    lib, _status["reason"] = load(NAME, ("softarm_signed_distances", "softarm_path_segments", "softarm_row_min"),
+    lib, _status["reason"] = load(NAME, ("softarm_signed_distances", "softarm_path_segments", "softarm_row_min",
+                                         "softarm_recording_distances"),
                                   include_dirs=[kernel_source(NAME).parent])  # obstacle_geometry.h
     if lib is None:
         return None
     sd, seg, rmin = lib.softarm_signed_distances, lib.softarm_path_segments, lib.softarm_row_min
-    sd.restype = seg.restype = rmin.restype = ctypes.c_int
+    rec = lib.softarm_recording_distances
+    sd.restype = seg.restype = rmin.restype = rec.restype = ctypes.c_int
+    rec.argtypes = [ctypes.c_long, _P, _P, ctypes.c_long, _P, ctypes.c_long, _P, ctypes.c_double, _P, _P, _P, _P, _P]
     sd.argtypes = [ctypes.c_long, _P, _P, ctypes.c_long, _P, ctypes.c_double, _P]
     seg.argtypes = [ctypes.c_long, _P, ctypes.c_long, _P, _P, _P, ctypes.c_double, ctypes.c_double, _P, _P]
     rmin.argtypes = [ctypes.c_long, ctypes.c_long, _P, _P]
@@ -134,6 +138,49 @@ def signed_distances(obstacles: Sequence[Any], points: np.ndarray, sub: float = 
     return out
 
 
+class RecordingDistances(NamedTuple):
+    """A recording's distances to each obstacle and their minima (:func:`recording_distances`)."""
+
+    #: (M, n): ``obstacles[j].signed_distance`` of the tip samples.
+    d_tip: np.ndarray
+    #: (M, n, K): of the backbone points, minus the arm's radius.
+    d_body: np.ndarray
+    #: (M, n): ``d_body.min(axis=2)``, each sample's closest backbone point per obstacle.
+    body_per_obstacle: np.ndarray
+    #: (n,): ``np.min(d_tip, axis=0)``, the tip's clearance per sample.
+    tip: np.ndarray
+    #: (n,): ``np.min(d_body, axis=0).min(axis=1)``, the backbone's clearance per sample.
+    body: np.ndarray
+
+
+def recording_distances(obstacles: Sequence[Any], x: np.ndarray, body: np.ndarray, r: float,
+                        packed: tuple[np.ndarray, np.ndarray] | None = None) -> RecordingDistances | None:
+    """The distances of a recording's tip samples ``x`` (n, 3) and backbone points ``body`` (n, K, 3)
+    to each obstacle, and their minima per sample, in one compiled call: numpy's numbers
+    (:func:`softarm_fmu.evaluation.metrics.obstacle_clearances` and its minima over obstacles and
+    backbone points).  ``None`` where the kernel does not apply or is not available, a value is not
+    finite, or a minimum is a zero (whose sign numpy's order of reduction decides): then numpy
+    computes them."""
+    lib = library() if len(obstacles) else None
+    kp = (packed if packed is not None else obstacle_parameters(obstacles)) if lib is not None else None
+    if kp is None:
+        return None
+    xs = _finite(np.asarray(x, dtype=float))
+    bs = _finite(np.asarray(body, dtype=float))
+    if xs is None or bs is None or xs.ndim != 2 or xs.shape[1] != 3 or bs.ndim != 3 or bs.shape[2] != 3 \
+            or bs.shape[0] != xs.shape[0] or bs.shape[1] < 1:
+        return None
+    kind, par = kp
+    M, n, K = len(obstacles), xs.shape[0], bs.shape[1]
+    d_tip, d_body, body_ps = np.empty((M, n)), np.empty((M, n, K)), np.empty((M, n))
+    tip, bmin = np.empty(n), np.empty(n)
+    if lib.softarm_recording_distances(M, kind.ctypes.data, par.ctypes.data, n, xs.ctypes.data, K, bs.ctypes.data,
+                                       float(r), d_tip.ctypes.data, d_body.ctypes.data, body_ps.ctypes.data,
+                                       tip.ctypes.data, bmin.ctypes.data) != 0:
+        return None
+    return RecordingDistances(d_tip, d_body, body_ps, tip, bmin)
+
+
 def row_min(a: np.ndarray) -> np.ndarray:
     """``a.min(axis=-1)``, the same numbers, compiled where it is available: numpy's reduction over
     a short last axis (a recording's 17 backbone points per sample) costs about 30 us for 665 rows,
@@ -151,7 +198,7 @@ def row_min(a: np.ndarray) -> np.ndarray:
 
 
 def path_segments(obstacles: Sequence[Any], x: np.ndarray, d_x: np.ndarray, touch_m: float,
-                  slack: float) -> tuple[np.ndarray, np.ndarray] | None:
+                  slack: float, packed: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray] | None:
     """Per obstacle, ``(min(seg), seg <= touch_m)`` of ``seg = ob.segment_distance(x[:-1], x[1:])``,
     searching past two segments only those whose 1-Lipschitz bound (with ``slack``) can hold the
     minimum or touch (:func:`softarm_fmu.studies.bench.path_segment_distance`, the same numbers).
@@ -163,6 +210,8 @@ def path_segments(obstacles: Sequence[Any], x: np.ndarray, d_x: np.ndarray, touc
         Path samples.
     d_x : (M, n) array
         ``obstacles[j].signed_distance(x)``.
+    packed : (kind, par), optional
+        :func:`obstacle_parameters` of ``obstacles``, if the caller has it.
 
     Returns
     -------
@@ -170,7 +219,7 @@ def path_segments(obstacles: Sequence[Any], x: np.ndarray, d_x: np.ndarray, touc
     not available.
     """
     lib = library()
-    kp = obstacle_parameters(obstacles) if lib is not None else None
+    kp = (packed if packed is not None else obstacle_parameters(obstacles)) if lib is not None else None
     xs = _finite(np.asarray(x, dtype=float).reshape(-1, 3)) if kp is not None else None
     if xs is None or kp is None or len(xs) < 2:
         return None
