@@ -1,6 +1,7 @@
 """Where a study's runs execute (no Dask needed): the chunks a pool and Dask hand out."""
 from __future__ import annotations
 
+import math
 import os
 import signal
 from pathlib import Path
@@ -9,7 +10,7 @@ import pytest
 
 from softarm_fmu.errors import ParameterError
 from softarm_fmu.studies import executors
-from softarm_fmu.studies.executors import MAX_CHUNK, chunk_size
+from softarm_fmu.studies.executors import MAX_CHUNK, chunk_bounds, chunk_size
 
 
 @pytest.mark.parametrize("n_runs, threads, granule, expected", [
@@ -25,6 +26,24 @@ def test_a_chunk_holds_whole_seeds(n_runs: int, threads: int, granule: int, expe
     size = chunk_size(n_runs, threads, granule)
     assert size == expected
     assert size % granule == 0 and (size <= MAX_CHUNK or size == granule)
+
+
+@pytest.mark.parametrize("n_runs, workers, granule", [(3000, 2, 3), (3000, 4, 1), (600, 2, 3), (160, 2, 2),
+                                                     (10, 2, 3), (7, 3, 1), (1, 2, 1), (0, 2, 3)])
+def test_the_chunks_cover_the_runs_and_shorten_towards_the_end(n_runs: int, workers: int, granule: int) -> None:
+    """In order and without a gap, whole granules of at most chunk_size runs, never longer than the
+    one before, the last ones a single granule; few more chunks than chunks of chunk_size would be."""
+    bounds = chunk_bounds(n_runs, workers, granule)
+    size = chunk_size(n_runs, workers, granule)
+    assert [a for a, _ in bounds] == [0, *(b for _, b in bounds[:-1])][:len(bounds)]
+    assert (bounds[-1][1] if bounds else 0) == n_runs
+    lengths = [b - a for a, b in bounds]
+    assert all(k <= size and k % granule == 0 for k in lengths[:-1]) and all(k > 0 for k in lengths)
+    assert all(x >= y for x, y in zip(lengths, lengths[1:]))
+    if n_runs >= 4 * workers * granule:
+        assert lengths[-workers:] == [granule] * workers
+        uniform = math.ceil(n_runs / size)
+        assert len(bounds) <= uniform + workers * (4 * math.log(size / granule) + 5)
 
 
 def _pid_row(task: int) -> dict:
@@ -61,10 +80,9 @@ def test_the_pool_runs_a_chunk_in_one_process_and_returns_the_rows_in_order(tmp_
     rows = executors.run_tasks(_pid_row, list(range(200)), tmp_path / "unused.fmu", init=None,
                                error_row=_error_row, workers=2, progress=False, granule=2)
     assert [r["i"] for r in rows] == list(range(200))
-    size = 12  # 200 runs // (8 chunks x 2 workers), a multiple of 2
-    assert chunk_size(200, 2, 2) == size
-    for a in range(0, 200, size):
-        assert len({r["pid"] for r in rows[a:a + size]}) == 1, f"chunk at {a} ran in several processes"
+    assert chunk_size(200, 2, 2) == 12  # 200 runs // (8 chunks x 2 workers), a multiple of 2
+    for a, b in chunk_bounds(200, 2, 2):
+        assert len({r["pid"] for r in rows[a:b]}) == 1, f"chunk at {a} ran in several processes"
     assert len({r["pid"] for r in rows}) == 2 and os.getpid() not in {r["pid"] for r in rows}
 
 

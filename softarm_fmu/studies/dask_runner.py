@@ -27,7 +27,7 @@ from typing import Any, Callable, Sequence
 from distributed import Client, WorkerPlugin, as_completed
 
 from ..errors import ParameterError
-from .executors import DaskOptions, ErrorRowFn, InitFn, TaskFn, _bar, _ensure_init, call_task, chunk_size
+from .executors import DaskOptions, ErrorRowFn, InitFn, TaskFn, _bar, _ensure_init, call_task, chunk_bounds
 
 __all__ = ["FMUPlugin", "run_dask", "worker_fmu_files"]
 
@@ -145,7 +145,7 @@ def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], in
              granule: int = 1) -> list[dict]:
     """Run every task on the cluster of ``opts``; the rows in task order (see the module docstring).
     ``files``: further FMUs shipped with ``fmu`` (see :func:`~softarm_fmu.studies.executors.run_tasks`);
-    ``granule``: a Dask task's runs are a multiple of it (:func:`~softarm_fmu.studies.executors.chunk_size`)."""
+    ``granule``: a Dask task's runs are a multiple of it (:func:`~softarm_fmu.studies.executors.chunk_bounds`)."""
     plugin = FMUPlugin([(Path(f).read_bytes(), Path(f).name) for f in (fmu, *files)])
     label = str(Path(fmu).resolve())
     cluster = client = None
@@ -165,8 +165,8 @@ def run_dask(fn: TaskFn, tasks: list, fmu: str | Path, params: Sequence[str], in
         client.register_plugin(plugin, name=plugin.name)
         registered = True
         run_id = uuid.uuid4().hex[:10]
-        size = chunk_size(len(tasks), sum(client.nthreads().values()), granule)
-        chunks = [list(enumerate(tasks))[a:a + size] for a in range(0, len(tasks), size)]
+        indexed = list(enumerate(tasks))
+        chunks = [indexed[a:b] for a, b in chunk_bounds(len(tasks), sum(client.nthreads().values()), granule)]
         futures = [client.submit(_dask_call, fn, init, error_row, plugin.digests, tuple(params), label, items,
                                  key=f"softarm-runs-{run_id}-{c}", retries=int(opts.retries), pure=False)
                    for c, items in enumerate(chunks)]

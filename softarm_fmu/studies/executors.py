@@ -41,6 +41,7 @@ from ..errors import ParameterError, RunInterrupted
 __all__ = [
     "DaskOptions",
     "call_task",
+    "chunk_bounds",
     "chunk_size",
     "dask_available",
     "error_message",
@@ -124,6 +125,28 @@ def chunk_size(n_runs: int, n_workers: int, granule: int = 1) -> int:
     return max(g, min(MAX_CHUNK, n_runs // (8 * max(1, n_workers))) // g * g)
 
 
+def chunk_bounds(n_runs: int, n_workers: int, granule: int = 1) -> list[tuple[int, int]]:
+    """The chunks of ``n_runs`` runs in order, as ``(start, stop)``: :func:`chunk_size` runs each,
+    then shorter towards the end, so that the workers finish together.
+
+    Once the runs left are fewer than 4 chunks a worker, a chunk is a quarter of a worker's share
+    of them (a multiple of ``granule``, at least one): their sizes fall geometrically to a single
+    granule, in about 4 ln(size / granule) + 4 chunks a worker.  With chunks of :func:`chunk_size` to the end,
+    a worker that took the last one ran up to 25 runs while the others had nothing left: measured
+    on 2 CPUs, 1000 paper seeds, C engine, each worker idle 0.02-0.24 s at the end of a 7-9 s bench.
+    """
+    size = chunk_size(n_runs, n_workers, granule)
+    g = max(1, int(granule))
+    w = max(1, int(n_workers))
+    out, a = [], 0
+    while a < n_runs:
+        left = n_runs - a
+        k = min(size, max(g, left // (4 * w) // g * g))
+        out.append((a, min(n_runs, a + k)))
+        a += k
+    return out
+
+
 # --------------------------------------------------------------------------- worker side
 
 def _ensure_init(init: InitFn | None, path: str, params: Sequence[str], files: Sequence[str] = ()) -> None:
@@ -203,7 +226,8 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
         it extracted when it ends.  A process that dies (killed, a crash) is replaced and its
         chunk's runs are run again, one at a time; a run a process dies on twice is its error row.
     granule : int
-        The tasks go out in chunks of :func:`chunk_size` tasks, a multiple of ``granule``
+        The tasks go out in chunks of :func:`chunk_size` tasks (shorter at the end:
+        :func:`chunk_bounds`), a multiple of ``granule``
         (e.g. a seed's runs, which share one generated environment in the process that runs
         them), to a pool process at a time or as one Dask task.
     dask : DaskOptions, optional
@@ -241,9 +265,8 @@ def run_tasks(fn: TaskFn, tasks: Iterable[Any], fmu: str | Path, params: Sequenc
                 if bar is not None:
                     bar.update(1)
 
-            size = chunk_size(len(tasks), workers, granule)
             indexed = list(enumerate(tasks))
-            run_chunks([indexed[a:a + size] for a in range(0, len(indexed), size)], fn, error_row,
+            run_chunks([indexed[a:b] for a, b in chunk_bounds(len(tasks), workers, granule)], fn, error_row,
                        (init, str(fmu), list(params), [str(f) for f in files]), workers, deliver)
     finally:
         if bar is not None:
