@@ -22,7 +22,8 @@ So a worker killed from outside costs one chunk's re-run and changes no row, and
 its worker every time is found and reported without losing the others.  An initialiser that raises
 in a worker (the FMU cannot be loaded there) raises here, as it does in a serial study.  Ctrl-C
 (or any error) in the parent terminates the workers (SIGTERM: each removes the FMUs it
-extracted) and propagates; at the end each worker is told to stop and exits normally.
+extracted) and propagates; at the end each worker is told to stop, removes the FMUs it extracted and
+exits at once (:func:`_leave`).
 """
 from __future__ import annotations
 
@@ -65,9 +66,27 @@ def _worker_main(conn: Any, fn: Callable, error_row: Callable, init_args: tuple)
         except (EOFError, OSError):  # the parent ended
             return
         if msg is None:
-            return
+            _leave()
         cid, items = msg
         conn.send((cid, [(i, call_task(fn, task, error_row)) for i, task in items]))
+
+
+def _leave() -> None:
+    """End a worker told to stop: remove the FMUs it extracted, flush its output, and exit without
+    the interpreter's teardown (freeing every module and the FMUs' libraries), which took the
+    parent's join 50-90 ms at the end of every study, as ``multiprocessing`` ends a forked child."""
+    import os
+    import sys
+
+    from ..fmi.extract import remove_extracted
+
+    remove_extracted()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, OSError, ValueError):  # closed or replaced
+            pass
+    os._exit(0)
 
 
 def _portable(exc: BaseException) -> BaseException:
