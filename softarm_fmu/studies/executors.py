@@ -133,7 +133,8 @@ def chunk_bounds(n_runs: int, n_workers: int, granule: int = 1) -> list[tuple[in
     of them (a multiple of ``granule``, at least one): their sizes fall geometrically to a single
     granule, in about 4 ln(size / granule) + 4 chunks a worker.  With chunks of :func:`chunk_size` to the end,
     a worker that took the last one ran up to 25 runs while the others had nothing left: measured
-    on 2 CPUs, 1000 paper seeds, C engine, each worker idle 0.02-0.24 s at the end of a 7-9 s bench.
+    on 2 CPUs, 1000 paper seeds, C engine, a pool's first worker to finish waited 0.07-0.12 s for the
+    other at the end of an 8-10 s bench, and 0.01-0.03 s with these chunks.
     """
     size = chunk_size(n_runs, n_workers, granule)
     g = max(1, int(granule))
