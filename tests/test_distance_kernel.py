@@ -92,6 +92,33 @@ def test_path_segments_are_numpys_and_the_exact_minimum(seed: int) -> None:
         assert dense - half_gap - 1e-15 <= seg_min[j] <= dense + 1e-15, (seed, j, ob)
 
 
+@pytest.mark.parametrize("seed", range(12))
+def test_path_segments_grazing_an_obstacle_are_numpys(seed: int) -> None:
+    """Paths that approach an obstacle, pass it within a millimetre or touch it and leave, in steps
+    of 0.2 to 3 mm (and a few of 2 cm): the segments about the closest sample, which the distance's
+    convexity rather than its slope excludes, and those it cannot (an end within 0.1 mm, inside a
+    solid, a long step).  The kernel's minimum and touches are numpy's."""
+    rng = np.random.default_rng(500 + seed)
+    obs = _obstacles(seed)
+    for j, ob in enumerate(obs):
+        c = ob.center
+        miss = [0.0, 5e-5, 8e-4, 3e-3][seed % 4]  # through, just past, near, clear
+        ref = ob.closest_point(c + np.array([0.3, 0.2, 0.1])) if not isinstance(ob, Sphere) else \
+            c + ob.radius * np.array([0.0, 0.0, 1.0])
+        side = np.cross(rng.normal(size=3), ref - c)
+        side /= np.linalg.norm(side)
+        out = (ref - c) / max(np.linalg.norm(ref - c), 1e-12)
+        n = int(rng.integers(50, 400))
+        s = np.cumsum(rng.uniform(2e-4, 3e-3, n)) - 0.5 * n * 1.6e-3
+        s[n // 3] += 0.02  # a long step
+        x = ref + miss * out + s[:, None] * side[None, :]
+        d_x = np.array([o.signed_distance(x) for o in obs])
+        seg_min, touch = distance_kernel.path_segments(obs, x, d_x, bench.TOUCH_M, bench.SEGMENT_SLACK)
+        for k, o in enumerate(obs):
+            want_min, want_touch = bench.path_segment_distance(o, x, d_x[k])
+            assert seg_min[k] == want_min and np.array_equal(touch[k], want_touch), (seed, j, k, o)
+
+
 def test_a_rectangles_distance_does_not_depend_on_its_batch() -> None:
     """Each point's value alone, in a batch of 5 and of 2,000, on any machine: no BLAS in it."""
     rng = np.random.default_rng(3)

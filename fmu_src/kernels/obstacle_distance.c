@@ -53,6 +53,64 @@ int softarm_row_min(long rows, long len, const double *a, double *out) {
     return other;
 }
 
+/* The unit vector from the obstacle's closest point to (X, Y, Z) (a sphere's: from its centre), the
+ * gradient of its distance there, into g; 0 where the point is not at least 1e-4 m outside it (then
+ * the gradient is not used).  Rounding moves it by about 1e-16 (1 + |coordinates|) / distance. */
+static int outward(int kind, const double *p, double X, double Y, double Z, double g[3]) {
+    double ex, ey, ez;
+    if (kind == OD_SPHERE) {
+        ex = X - p[0];
+        ey = Y - p[1];
+        ez = Z - p[2];
+        if (norm3(ex, ey, ez) - p[3] < 1e-4)
+            return 0;
+    } else if (kind == OD_RECT) {
+        double dx = X - p[0], dy = Y - p[1], dz = Z - p[2];
+        double a = vmin(vmax(dx * p[3] + dy * p[4] + dz * p[5], -p[12]), p[12]);
+        double b = vmin(vmax(dx * p[6] + dy * p[7] + dz * p[8], -p[13]), p[13]);
+        ex = dx - a * p[3] - b * p[6];
+        ey = dy - a * p[4] - b * p[7];
+        ez = dz - a * p[5] - b * p[8];
+    } else {
+        double dx = X - p[0], dy = Y - p[1], dz = Z - p[2];
+        ex = (dx > 0.0 ? 1.0 : -1.0) * vmax(fabs(dx) - p[3], 0.0);
+        ey = (dy > 0.0 ? 1.0 : -1.0) * vmax(fabs(dy) - p[4], 0.0);
+        ez = (dz > 0.0 ? 1.0 : -1.0) * vmax(fabs(dz) - p[5], 0.0);
+    }
+    double n = norm3(ex, ey, ez);
+    if (!(n >= 1e-4) || !isfinite(n))
+        return 0;
+    g[0] = ex / n;
+    g[1] = ey / n;
+    g[2] = ez / n;
+    return 1;
+}
+
+/* A lower bound of the obstacle's distance over the segment a -> b (length `length`, distances da
+ * and db at its ends) from the convexity of the distance to a convex set (a sphere, a plate, a
+ * box): the distance is above its tangent lines at both ends, so above the smaller of their upper
+ * envelope's values at the ends and at their crossing.  -inf where a tangent is not known (an
+ * end within 1e-4 m of the obstacle or inside it, or a segment longer than 1 cm: there the bound's
+ * rounding, about 1e-16 (1 + |coordinates|) length / 1e-4, could approach the caller's slack). */
+static double convex_bound(int kind, const double *p, const double *a, const double *b, double da, double db,
+                           double length) {
+    double ga[3], gb[3];
+    if (!(length > 0.0 && length <= 1e-2) || !outward(kind, p, a[0], a[1], a[2], ga) ||
+        !outward(kind, p, b[0], b[1], b[2], gb))
+        return -INFINITY;
+    double u[3] = {(b[0] - a[0]) / length, (b[1] - a[1]) / length, (b[2] - a[2]) / length};
+    double s0 = ga[0] * u[0] + ga[1] * u[1] + ga[2] * u[2]; /* slopes along the segment at its ends */
+    double s1 = gb[0] * u[0] + gb[1] * u[1] + gb[2] * u[2];
+    double at0 = vmax(da, db - s1 * length), at1 = vmax(da + s0 * length, db);
+    double lower = vmin(at0, at1);
+    if (s0 < s1) { /* the lines cross inside when the distance falls at a and rises at b */
+        double t = (db - da - s1 * length) / (s0 - s1);
+        if (t > 0.0 && t < length)
+            lower = vmin(lower, da + s0 * t);
+    }
+    return lower;
+}
+
 /* path_segment_distance for each obstacle j of the n >= 2 path samples x (n, 3), given their
  * signed distances d_x (M, n): seg_min[j], the smallest distance over the segments
  * x[i] -> x[i+1], and touch[j * (n - 1) + i], segment i's distance <= touch_m.  Past two
@@ -83,19 +141,32 @@ int softarm_path_segments(long n, const double *x, long M, const int *kind, cons
         for (long i = 1; i < n; ++i)
             dmin = dj[i] < dmin ? dj[i] : dmin;
         long count = 0, first = -1;
+        /* the bounds first, in a loop without calls (it vectorises), marking the candidates in tj */
         for (long i = 0; i < m; ++i) {
             const double *a = x + 3 * i, *b = a + 3;
             double ex = b[0] - a[0], ey = b[1] - a[1], ez = b[2] - a[2];
             double length = sqrt(ex * ex + ey * ey + ez * ez);
             double lower = 0.5 * (dj[i] + dj[i + 1] - length) - slack;
-            tj[i] = 0;
-            if (lower <= dmin + slack || lower <= touch_m + slack) {
-                double s = segment_distance(kind[j], p, &f, a, b);
-                tj[i] = s <= touch_m;
-                best = s < best ? s : best;
-                if (count++ == 0)
-                    first = i;
+            tj[i] = (lower <= dmin + slack) | (lower <= touch_m + slack);
+        }
+        for (long i = 0; i < m; ++i) {
+            if (!tj[i])
+                continue;
+            /* convexity excludes most of the segments the Lipschitz bound lets through (those about
+             * the closest sample, the path approaching and leaving it): their exact distance is
+             * the costly part */
+            const double *a = x + 3 * i, *b = a + 3;
+            double ex = b[0] - a[0], ey = b[1] - a[1], ez = b[2] - a[2];
+            double lower = convex_bound(kind[j], p, a, b, dj[i], dj[i + 1], sqrt(ex * ex + ey * ey + ez * ez)) - slack;
+            if (!(lower <= dmin + slack || lower <= touch_m + slack)) {
+                tj[i] = 0;
+                continue;
             }
+            double s = segment_distance(kind[j], p, &f, x + 3 * i, x + 3 * (i + 1));
+            tj[i] = s <= touch_m;
+            best = s < best ? s : best;
+            if (count++ == 0)
+                first = i;
         }
         if (count < 2) { /* at least two: none -> 0 and 1; one -> it and its neighbour */
             long extra[2] = {0, 1};
