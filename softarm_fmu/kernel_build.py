@@ -24,7 +24,7 @@ from typing import Any, Sequence
 from .errors import BuildError
 from .resources import compiler, default_build_dir, fmu_src_root
 
-__all__ = ["FLAGS", "build", "kernel_source", "load"]
+__all__ = ["FLAGS", "address", "build", "kernel_source", "load"]
 
 #: Compiler flags of every kernel (besides include folders, the source, ``-o`` and ``-lm``):
 #: ``-ffp-contract=off``, no fused multiply-add, so that a kernel repeating numpy's arithmetic
@@ -105,6 +105,21 @@ def build(name: str, include_dirs: Sequence[Path] = (), out_dir: Path | None = N
             except OSError:
                 pass
     return lib
+
+
+def address(a: Any) -> int:
+    """The address of a C-contiguous numpy array's data, for a kernel's ``c_void_p`` argument.
+
+    ``ctypes.addressof(ctypes.c_char.from_buffer(a))``: a third of what ``a.ctypes.data`` costs
+    (measured here 0.5 against 1.5 us; a study's run passes about 30 arrays to the kernels outside
+    its loop), else ``a.ctypes.data`` (a read-only or empty array, which ``from_buffer`` refuses).
+    """
+    import ctypes
+
+    try:
+        return ctypes.addressof(ctypes.c_char.from_buffer(a))
+    except (TypeError, ValueError, BufferError):
+        return a.ctypes.data
 
 
 def load(name: str, symbols: Sequence[str], include_dirs: Sequence[Path] = (),

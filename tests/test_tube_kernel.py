@@ -332,3 +332,13 @@ def test_a_recording_the_search_refuses_is_left_to_it() -> None:
                                           "x_tip": body[:, -1, :].copy()}, n)
     with pytest.raises(ParameterError, match="kappa must be >= 0"):
         tube_contact(rec, obs, 0.01, 0.01)
+
+
+def test_an_arrays_address_is_its_data_pointer_writable_or_not() -> None:
+    """kernel_build.address: the pointer ndarray.ctypes.data gives, for writable, read-only, empty
+    and sliced arrays (a view's own start, strided or not), so every kernel reads the numbers it is given."""
+    a = np.arange(12.0).reshape(4, 3)
+    ro = a.copy()
+    ro.flags.writeable = False
+    for arr in (a, a[1:], a[:, 1], ro, np.empty(0), np.zeros(3, dtype=np.int32)):
+        assert kernel_build.address(arr) == arr.ctypes.data

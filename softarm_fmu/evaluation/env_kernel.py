@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError, SoftArmError
-from ..kernel_build import kernel_source, load
+from ..kernel_build import address, kernel_source, load
 
 __all__ = ["NAME", "SPEC_LAYOUT", "library", "sample", "status"]
 
@@ -91,7 +91,7 @@ def _draws_as_numpy(lib: Any) -> bool:
     probe.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
     out = np.empty(5 * PROBE_ROUNDS)
     a, b = _probe_generators()
-    probe(a.bit_generator.ctypes.bit_generator.value, PROBE_ROUNDS, out.ctypes.data)
+    probe(a.bit_generator.ctypes.bit_generator.value, PROBE_ROUNDS, address(out))
     want = [v for _ in range(PROBE_ROUNDS) for v in (b.random(), b.normal(0.0, 0.02), float(b.integers(1, 4)),
                                                     float(b.integers(9)), float(b.integers(1)))]
     return out.tolist() == want and a.random() == b.random()
@@ -183,9 +183,9 @@ def sample(rng: np.random.Generator, spec: Any, family: str, kinds: tuple[str, .
     args = np.empty((MAX_OBSTACLES, ARGS))
     bg = rng.bit_generator
     with bg.lock:
-        n = fn(bg.ctypes.bit_generator.value, _FAMILY[family], nums.ctypes.data, len(nums), codes.ctypes.data,
-               len(codes), t0.ctypes.data, b0.ctypes.data, int(max_tries), int(obstacle_tries), goal.ctypes.data,
-               kind.ctypes.data, cls.ctypes.data, args.ctypes.data)
+        n = fn(bg.ctypes.bit_generator.value, _FAMILY[family], address(nums), len(nums), address(codes),
+               len(codes), address(t0), address(b0), int(max_tries), int(obstacle_tries), address(goal),
+               address(kind), address(cls), address(args))
     if n < 0:
         return None
     if n == 0:

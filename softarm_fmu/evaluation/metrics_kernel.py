@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ..kernel_build import load
+from ..kernel_build import address, load
 
 __all__ = ["NAME", "Trajectory", "library", "status", "trajectory"]
 
@@ -46,7 +46,7 @@ def library() -> Any:
         return None
     fn = lib.softarm_trajectory_metrics
     fn.restype = ctypes.c_int
-    P = ctypes.c_void_p  # the arrays' addresses (from their __array_interface__: cheaper than data_as)
+    P = ctypes.c_void_p  # the arrays' addresses (kernel_build.address)
     fn.argtypes = [ctypes.c_long, P, ctypes.c_double, ctypes.c_double, ctypes.c_long, P, P, ctypes.c_double,
                    ctypes.c_double, ctypes.c_long, P, P, P, P, P, P, P, P, P, P, P, P, P]
     return fn
@@ -139,7 +139,7 @@ def trajectory(x: np.ndarray, dt: float, goals: np.ndarray, goal_index: np.ndarr
     # one buffer per type for the outputs: steps, jerk_sq, goal_min, out / edges, counts
     dbl = np.empty(m1 + 3 * m3 + G + 4)
     lng = np.empty(n + 3 + A, dtype=_LONG)
-    a = [v.__array_interface__["data"][0] for v in (x, goals, gi, q, q_cmd, lim, lk, dbl, lng)]
+    a = [address(v) for v in (x, goals, gi, q, q_cmd, lim, lk, dbl, lng)]
     rc = fn(n, a[0], float(dt), float(dt) ** 3, G, a[1], a[2], float(r_gl), float(v_min), A, a[3], a[4],
             a[5], a[5] + 8 * A, a[5] + 16 * A, a[6], a[6] + 8 * n, a[7], a[7] + 8 * m1, a[8],
             a[7] + 8 * (m1 + 3 * m3), a[7] + 8 * (m1 + 3 * m3 + G), a[8] + lng.itemsize * n)

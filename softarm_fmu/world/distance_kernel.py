@@ -28,7 +28,7 @@ from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
-from ..kernel_build import kernel_source, load
+from ..kernel_build import address, kernel_source, load
 
 __all__ = ["KIND_BOX", "KIND_RECT", "KIND_SPHERE", "NAME", "PAR", "RecordingDistances", "library",
            "obstacle_parameters", "pack", "path_segments", "recording_distances", "row_min", "signed_distances",
@@ -39,7 +39,7 @@ NAME = "obstacle_distance"
 #: Obstacle kinds and doubles per obstacle (``OD_SPHERE``, ``OD_RECT``, ``OD_BOX``, ``OD_PAR``).
 KIND_SPHERE, KIND_RECT, KIND_BOX, PAR = 0, 1, 2, 14
 
-#: Arrays go to the kernel as their addresses (``ndarray.ctypes.data``): half the cost of ``data_as``.
+#: Arrays go to the kernel as their addresses (:func:`~softarm_fmu.kernel_build.address`).
 _P = ctypes.c_void_p
 _status: dict[str, Any] = {}
 _ZEROS = (0.0,) * PAR
@@ -133,8 +133,8 @@ def signed_distances(obstacles: Sequence[Any], points: np.ndarray, sub: float = 
         return None
     kind, par = kp
     out = np.empty((len(obstacles), len(pts)))
-    lib.softarm_signed_distances(len(obstacles), kind.ctypes.data, par.ctypes.data, len(pts), pts.ctypes.data,
-                                 float(sub), out.ctypes.data)
+    lib.softarm_signed_distances(len(obstacles), address(kind), address(par), len(pts), address(pts),
+                                 float(sub), address(out))
     return out
 
 
@@ -174,9 +174,9 @@ def recording_distances(obstacles: Sequence[Any], x: np.ndarray, body: np.ndarra
     M, n, K = len(obstacles), xs.shape[0], bs.shape[1]
     d_tip, d_body, body_ps = np.empty((M, n)), np.empty((M, n, K)), np.empty((M, n))
     tip, bmin = np.empty(n), np.empty(n)
-    if lib.softarm_recording_distances(M, kind.ctypes.data, par.ctypes.data, n, xs.ctypes.data, K, bs.ctypes.data,
-                                       float(r), d_tip.ctypes.data, d_body.ctypes.data, body_ps.ctypes.data,
-                                       tip.ctypes.data, bmin.ctypes.data) != 0:
+    if lib.softarm_recording_distances(M, address(kind), address(par), n, address(xs), K, address(bs),
+                                       float(r), address(d_tip), address(d_body), address(body_ps),
+                                       address(tip), address(bmin)) != 0:
         return None
     return RecordingDistances(d_tip, d_body, body_ps, tip, bmin)
 
@@ -192,7 +192,7 @@ def row_min(a: np.ndarray) -> np.ndarray:
         return a.min(axis=-1)
     c = np.ascontiguousarray(a)
     out = np.empty(a.shape[:-1])
-    if lib.softarm_row_min(out.size, a.shape[-1], c.ctypes.data, out.ctypes.data) != 0:
+    if lib.softarm_row_min(out.size, a.shape[-1], address(c), address(out)) != 0:
         return a.min(axis=-1)
     return out
 
@@ -230,6 +230,6 @@ def path_segments(obstacles: Sequence[Any], x: np.ndarray, d_x: np.ndarray, touc
     M, n = len(obstacles), len(xs)
     seg_min = np.empty(M)
     touch = np.empty((M, n - 1), dtype=np.uint8)
-    lib.softarm_path_segments(n, xs.ctypes.data, M, kind.ctypes.data, par.ctypes.data, d.ctypes.data,
-                              float(touch_m), float(slack), seg_min.ctypes.data, touch.ctypes.data)
+    lib.softarm_path_segments(n, address(xs), M, address(kind), address(par), address(d),
+                              float(touch_m), float(slack), address(seg_min), address(touch))
     return seg_min, touch.view(bool)

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import BuildError, ParameterError
-from ..kernel_build import kernel_source, load
+from ..kernel_build import address, kernel_source, load
 
 __all__ = ["KIND_BOX", "KIND_RECT", "NAME", "PAR", "closest", "drift", "library", "lower_bounds", "recording",
            "source_path", "status"]
@@ -45,7 +45,7 @@ NAME = "tube_closest"
 KIND_RECT, KIND_BOX, PAR = 1, 2, 14
 
 _D = ctypes.POINTER(ctypes.c_double)
-#: Arrays go to the search as their addresses (``ndarray.ctypes.data``): half the cost of ``data_as``.
+#: Arrays go to the search as their addresses (:func:`~softarm_fmu.kernel_build.address`).
 _P = ctypes.c_void_p
 
 _status: dict[str, Any] = {}
@@ -161,9 +161,9 @@ def closest(fn: Any, bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.
     cfg = [np.ascontiguousarray(a, dtype=float) for a in (bx, by, kappa, phi, l)]
     v, s = np.empty(M), np.empty(M)
     k = np.empty(M, dtype=np.int_ if ctypes.sizeof(ctypes.c_long) == 8 else np.int32)
-    rc = fn(len(cfg[0]), *(a.ctypes.data for a in cfg), M, kind.ctypes.data, par.ctypes.data, float(r),
+    rc = fn(len(cfg[0]), *(address(a) for a in cfg), M, address(kind), address(par), float(r),
             float(upper), int(hint), int(n_samples), int(n_coarse), int(n_brackets), float(tol), float(margin),
-            v.ctypes.data, k.ctypes.data, s.ctypes.data)
+            address(v), address(k), address(s))
     if rc != 0:
         raise MemoryError(f"the tube kernel could not allocate its work arrays for {len(cfg[0])} x {M} configurations")
     return v, k.astype(np.intp), s
@@ -212,10 +212,10 @@ def recording(q: np.ndarray, kappa: np.ndarray, l: np.ndarray, phi: np.ndarray |
     kind, par = pack(obstacles)
     out = np.empty(2)
     km = np.empty(2, dtype=_LONG)
-    rc = fn(n, q.ctypes.data, q.shape[1], kappa.ctypes.data, l.ctypes.data, None if phi is None else phi.ctypes.data,
-            None if body is None or phi is not None else body.ctypes.data, K, len(obstacles), kind.ctypes.data,
-            par.ctypes.data, float(r), -1 if hint is None else int(hint), int(n_samples), int(n_coarse),
-            int(n_brackets), float(tol), float(margin), out.ctypes.data, km.ctypes.data)
+    rc = fn(n, address(q), q.shape[1], address(kappa), address(l), None if phi is None else address(phi),
+            None if body is None or phi is not None else address(body), K, len(obstacles), address(kind),
+            address(par), float(r), -1 if hint is None else int(hint), int(n_samples), int(n_coarse),
+            int(n_brackets), float(tol), float(margin), address(out), address(km))
     if rc == -1:
         raise MemoryError(f"the tube kernel could not allocate its work arrays for {n} x {len(obstacles)} configurations")
     if rc != 0:
