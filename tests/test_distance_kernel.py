@@ -229,5 +229,8 @@ def test_a_recording_with_a_zero_or_a_nan_minimum_is_left_to_numpy() -> None:
     bad = body.copy()
     bad[1, 2, 0] = math.nan
     assert distance_kernel.recording_distances([sphere], x + 0.001, bad, 0.015) is None
+    bad_x = x + 0.001
+    bad_x[2, 1] = math.inf
+    assert distance_kernel.recording_distances([sphere], bad_x, body, 0.015) is None
     assert distance_kernel.recording_distances([], x + 0.001, body, 0.015) is None
     assert distance_kernel.recording_distances([sphere], x[:2] + 0.001, body, 0.015) is None

@@ -191,10 +191,18 @@ int softarm_path_segments(long n, const double *x, long M, const int *kind, cons
  * point per obstacle, body_ps[j * n + k] (softarm_row_min), and over all obstacles tip_min[k] and
  * body_min[k]: numpy's np.min(d_tip, axis=0) and the row minima of np.min(d_body, axis=0), whose
  * values do not depend on the order of the minima unless a NaN or a zero is among them.  Returns 1
- * if one is (the caller lets numpy reduce), else 0. */
+ * if one is, or a coordinate is not finite (nothing is then computed: the caller lets numpy
+ * compute), else 0. */
 int softarm_recording_distances(long M, const int *kind, const double *par, long n, const double *x, long K,
                                 const double *body, double r, double *d_tip, double *d_body, double *body_ps,
                                 double *tip_min, double *body_min) {
+    int finite = 1;
+    for (long i = 0; i < 3 * n; ++i)
+        finite &= isfinite(x[i]) != 0;
+    for (long i = 0; i < 3 * n * K; ++i)
+        finite &= isfinite(body[i]) != 0;
+    if (!finite)
+        return 1;
     softarm_signed_distances(M, kind, par, n, x, 0.0, d_tip);
     softarm_signed_distances(M, kind, par, n * K, body, r, d_body);
     int other = softarm_row_min(M * n, K, d_body, body_ps);

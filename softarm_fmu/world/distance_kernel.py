@@ -165,10 +165,10 @@ def recording_distances(obstacles: Sequence[Any], x: np.ndarray, body: np.ndarra
     kp = (packed if packed is not None else obstacle_parameters(obstacles)) if lib is not None else None
     if kp is None:
         return None
-    xs = _finite(np.asarray(x, dtype=float))
-    bs = _finite(np.asarray(body, dtype=float))
-    if xs is None or bs is None or xs.ndim != 2 or xs.shape[1] != 3 or bs.ndim != 3 or bs.shape[2] != 3 \
-            or bs.shape[0] != xs.shape[0] or bs.shape[1] < 1:
+    xs = np.ascontiguousarray(x, dtype=float)  # the kernel refuses a coordinate that is not finite
+    bs = np.ascontiguousarray(body, dtype=float)
+    if xs.ndim != 2 or xs.shape[1] != 3 or bs.ndim != 3 or bs.shape[2] != 3 or bs.shape[0] != xs.shape[0] \
+            or bs.shape[1] < 1:
         return None
     kind, par = kp
     M, n, K = len(obstacles), xs.shape[0], bs.shape[1]
