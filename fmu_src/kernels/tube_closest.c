@@ -1,7 +1,9 @@
 /* tube_closest.c -- the tube's closest approach over a recording, compiled.
  *
  * The kernel of softarm_fmu.world.clearance.tube_closest for rectangles and boxes
- * (spheres are closed form and stay in Python), loaded by softarm_fmu/world/tube_kernel.py.
+ * (spheres are closed form: numpy computes them for tube_closest, and softarm_tube_recording,
+ * the whole of a recording in one call, in C with numpy's operations), loaded by
+ * softarm_fmu/world/tube_kernel.py.
  * It repeats the numpy code operation for operation -- the arc point (_arc_xyz), the
  * signed distances (_sd_kernel), the samples and their 1-Lipschitz bounds (_sample), the
  * brackets of the sampled minima (_refine_sampled), the tangent-plane proof at an arc end

@@ -15,6 +15,10 @@ over the best value found (:func:`drift`: base, curvature, plane and length chan
 without samples at all, and a hinted configuration (the one whose recorded backbone came
 closest) is sampled first, so that the best value is low from the start: on the bench's
 recordings that halves the kernel's time again (0.39 -> 0.21 ms a call), with the same values.
+:func:`recording` takes a recording's arrays as they are (the base from ``q``, the bending plane
+from the backbone) and computes the spheres too, in one call: ``metrics.tube_contact``'s
+configurations, spheres and search cost 499 us a call through ``tube_closest`` on the recordings of
+four distributions, 298 us through it, with the same values.
 
 The shared library is compiled on first use by :func:`softarm_fmu.kernel_build.build`
 (:data:`~softarm_fmu.kernel_build.FLAGS`; ``-ffp-contract=off``: no fused multiply-add, so the
