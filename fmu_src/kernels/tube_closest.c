@@ -350,12 +350,14 @@ static int by_bound(const void *pa, const void *pb) {
  * shorter length) is apart by at most |d base| + (s^2 / 2) |d kappa| (the derivative of (rho, z)
  * in kappa is at most int_0^s t dt) + rho_a(s) |d phi| (rho_a(s) <= min(s, kappa_a s^2 / 2));
  * b's points past a's length are within their arc length of b's point there.  L, the longer
- * length, bounds s.  With a relative and an absolute slack far above the rounding of the points. */
+ * length, bounds s.  With a relative and an absolute slack far above the rounding of the points
+ * (and of the base's distance, whose square can underflow below 1e-154 m: the absolute slack). */
 static double drift(const double *bx, const double *by, const double *kappa, const double *phi,
                     const double *l, long a, long b) {
     double L = dmax(l[a], l[b]);
     double rho = dmin(L, 0.5 * kappa[a] * L * L);
-    double d = hypot(bx[b] - bx[a], by[b] - by[a]) + 0.5 * L * L * fabs(kappa[b] - kappa[a]) +
+    double ex = bx[b] - bx[a], ey = by[b] - by[a]; /* sqrt, not hypot (3 times slower): within the slack */
+    double d = sqrt(ex * ex + ey * ey) + 0.5 * L * L * fabs(kappa[b] - kappa[a]) +
                rho * fabs(phi[b] - phi[a]) + dmax(l[b] - l[a], 0.0);
     return d * (1.0 + 1e-9) + 1e-12 * (1.0 + fabs(bx[a]) + fabs(by[a]) + L);
 }
