@@ -19,7 +19,8 @@ are the functions' own wall times:
 * outside it: **environment generation** (``bench._environment``; once per seed, shared by
   its runs), the **tube kernel** (``metrics.tube_contact``), the **other metrics**
   (``compute_metrics`` without the tube kernel), the **per-obstacle distances**
-  (``obstacle_clearances``), the **collision details** and the **final speed**; the
+  (``obstacle_clearances``, or ``distance_kernel.recording_distances`` where the compiled kernel
+  computes them with their minima in one call), the **collision details** and the **final speed**; the
   **rest** is the run's time not in any of them (row building, scenario and result objects).
 
 Printed first: whether each compiled kernel of the metrics and the environments is loaded (or why
@@ -57,6 +58,7 @@ def measure(engine: str, seeds: range, env: str, avoidance: str, fmu: str, nav: 
     from softarm_fmu.fmi import exchange
     from softarm_fmu.sim import run as simrun
     from softarm_fmu.studies import bench
+    from softarm_fmu.world import distance_kernel
 
     bench._init_worker(fmu, [], nav)
     ctrls = [*bench.CONTROLLERS, bench.REFERENCE]
@@ -74,6 +76,7 @@ def measure(engine: str, seeds: range, env: str, avoidance: str, fmu: str, nav: 
             _wrap(metrics, "tube_contact", "tube kernel", acc),
             _wrap(simrun, "compute_metrics", "metrics (all)", acc),
             _wrap(simrun, "obstacle_clearances", "per-obstacle distances", acc),
+            _wrap(distance_kernel, "recording_distances", "per-obstacle distances", acc),
             _wrap(exchange.PairLoop, "run", "compiled stepping", acc)]
     try:
         t0 = time.perf_counter()
