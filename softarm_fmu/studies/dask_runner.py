@@ -3,7 +3,7 @@
 Client side: :func:`run_dask` connects (a LocalCluster on the loopback interface, an
 existing scheduler, or a given client), registers an :class:`FMUPlugin` that carries
 the bytes of the ``.fmu`` files (the plant's, and the controller's of ``--engine c``),
-submits the runs in chunks (:func:`~softarm_fmu.studies.executors.chunk_size`: a few dozen runs per Dask task,
+submits the runs in chunks (:func:`~softarm_fmu.studies.executors.chunk_bounds`: up to a few dozen runs per Dask task, shorter at the end,
 ``retries``), and collects the rows with ``as_completed``.  Worker side: the plugin writes
 each file's bytes to a temporary file of the worker process once (also on a worker started
 later, e.g. after one died); each
