@@ -342,3 +342,13 @@ def test_an_arrays_address_is_its_data_pointer_writable_or_not() -> None:
     ro.flags.writeable = False
     for arr in (a, a[1:], a[:, 1], ro, np.empty(0), np.zeros(3, dtype=np.int32)):
         assert kernel_build.address(arr) == arr.ctypes.data
+
+
+def test_the_runs_tube_search_has_tube_closests_options() -> None:
+    """metrics.tube_contact searches with tube_closest's default options, in the kernel and without."""
+    import inspect
+
+    from softarm_fmu.evaluation.metrics import TUBE_SEARCH
+
+    defaults = {k: p.default for k, p in inspect.signature(tube_closest).parameters.items() if k in TUBE_SEARCH}
+    assert defaults == TUBE_SEARCH

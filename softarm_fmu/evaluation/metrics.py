@@ -74,6 +74,7 @@ __all__ = [
     "obstacle_clearances",
     "wilson_interval",
     "sign_test",
+    "TUBE_SEARCH",
     "TubeContact",
     "tube_contact",
     "compute_metrics",
@@ -315,6 +316,10 @@ def recorded_phi(rec: Any) -> np.ndarray:
     return np.arctan2(b[:, -1, 1] - b[:, 0, 1], b[:, -1, 0] - b[:, 0, 0])
 
 
+#: The tube search's options of :func:`tube_contact` (``tube_closest``'s defaults), in both of its ways.
+TUBE_SEARCH = {"n_samples": 33, "n_brackets": 2, "tol": 1e-10}
+
+
 def tube_contact(rec: Any, obstacles: Sequence[Any], r: float, dt: float, hint: int | None = None) -> TubeContact | None:
     """Exact whole-arm closest approach of a recording, vectorised over all samples and obstacles.
 
@@ -336,14 +341,13 @@ def tube_contact(rec: Any, obstacles: Sequence[Any], r: float, dt: float, hint: 
     kappa = np.asarray(rec.kappa, dtype=float)
     ch = getattr(rec, "channels", None)
     phi = ch["phi"] if ch is not None and "phi" in ch else None
-    n_samples = 33  # tube_closest's defaults
+    n, b, tol = TUBE_SEARCH["n_samples"], TUBE_SEARCH["n_brackets"], TUBE_SEARCH["tol"]
     # the recording's configurations, spheres and search in one compiled call where it applies
     got = tube_kernel.recording(q, kappa, L, phi, rec.body if phi is None else None, list(obstacles), float(r),
-                                hint, n_samples, clearance._coarse_samples(n_samples), 2, 1e-10,
-                                clearance._CLOSEST_MARGIN)
+                                hint, n, clearance._coarse_samples(n), b, tol, clearance._CLOSEST_MARGIN)
     if got is None:
         got = clearance.tube_closest(q[:, 0], q[:, 1], kappa, recorded_phi(rec), L, list(obstacles), float(r),
-                                     n_samples=n_samples, hint=hint)
+                                     hint=hint, **TUBE_SEARCH)
     dmin, k, m, s = got
     sigma = s / float(L[k]) if L[k] > 0 else 0.0
     part = "none" if dmin >= 0.0 else ("tip" if sigma >= 1.0 - 1e-9 else "body")

@@ -33,7 +33,7 @@ import signal
 from collections import deque
 from dataclasses import dataclass, field
 from multiprocessing.connection import wait
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NoReturn, Sequence
 
 from ..errors import SoftArmError, WorkerDied
 
@@ -71,7 +71,7 @@ def _worker_main(conn: Any, fn: Callable, error_row: Callable, init_args: tuple)
         conn.send((cid, [(i, call_task(fn, task, error_row)) for i, task in items]))
 
 
-def _leave() -> None:
+def _leave() -> NoReturn:
     """End a worker told to stop: remove the FMUs it extracted, flush its output, and exit without
     the interpreter's teardown (freeing every module and the FMUs' libraries), which took the
     parent's join 50-90 ms at the end of every study, as ``multiprocessing`` ends a forked child."""
