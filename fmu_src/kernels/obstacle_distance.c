@@ -54,15 +54,17 @@ int softarm_row_min(long rows, long len, const double *a, double *out) {
 }
 
 /* The unit vector from the obstacle's closest point to (X, Y, Z) (a sphere's: from its centre), the
- * gradient of its distance there, into g; 0 where the point is not at least 1e-4 m outside it (then
- * the gradient is not used).  Rounding moves it by about 1e-16 (1 + |coordinates|) / distance. */
+ * gradient of its distance there, into g; 0 where the point is not at least `far` outside it, 1e-4
+ * times 1 + the coordinates' size (then the gradient is not used).  Rounding moves it by about
+ * 1e-16 (1 + |coordinates|) / distance, so by at most about 1e-12. */
 static int outward(int kind, const double *p, double X, double Y, double Z, double g[3]) {
+    double far = 1e-4 * (1.0 + fabs(X) + fabs(Y) + fabs(Z) + fabs(p[0]) + fabs(p[1]) + fabs(p[2]));
     double ex, ey, ez;
     if (kind == OD_SPHERE) {
         ex = X - p[0];
         ey = Y - p[1];
         ez = Z - p[2];
-        if (norm3(ex, ey, ez) - p[3] < 1e-4)
+        if (!(norm3(ex, ey, ez) - p[3] >= far))
             return 0;
     } else if (kind == OD_RECT) {
         double dx = X - p[0], dy = Y - p[1], dz = Z - p[2];
@@ -78,7 +80,7 @@ static int outward(int kind, const double *p, double X, double Y, double Z, doub
         ez = (dz > 0.0 ? 1.0 : -1.0) * vmax(fabs(dz) - p[5], 0.0);
     }
     double n = norm3(ex, ey, ez);
-    if (!(n >= 1e-4) || !isfinite(n))
+    if (!(n >= far) || !isfinite(n))
         return 0;
     g[0] = ex / n;
     g[1] = ey / n;
@@ -89,9 +91,9 @@ static int outward(int kind, const double *p, double X, double Y, double Z, doub
 /* A lower bound of the obstacle's distance over the segment a -> b (length `length`, distances da
  * and db at its ends) from the convexity of the distance to a convex set (a sphere, a plate, a
  * box): the distance is above its tangent lines at both ends, so above the smaller of their upper
- * envelope's values at the ends and at their crossing.  -inf where a tangent is not known (an
- * end within 1e-4 m of the obstacle or inside it, or a segment longer than 1 cm: there the bound's
- * rounding, about 1e-16 (1 + |coordinates|) length / 1e-4, could approach the caller's slack). */
+ * envelope's values at the ends and at their crossing.  -inf where a tangent is not known (an end
+ * near the obstacle or inside it, see outward) or the segment is longer than 1 cm: the slopes' rounding
+ * then moves the bound by at most about 1e-14 m, far below the caller's slack. */
 static double convex_bound(int kind, const double *p, const double *a, const double *b, double da, double db,
                            double length) {
     double ga[3], gb[3];

@@ -18,7 +18,7 @@ recordings that halves the kernel's time again (0.39 -> 0.21 ms a call), with th
 :func:`recording` takes a recording's arrays as they are (the base from ``q``, the bending plane
 from the backbone) and computes the spheres too, in one call: ``metrics.tube_contact``'s
 configurations, spheres and search cost 499 us a call through ``tube_closest`` on the recordings of
-four distributions, 298 us through it, with the same values.
+four distributions and 298 us in this one call, with the same values.
 
 The shared library is compiled on first use by :func:`softarm_fmu.kernel_build.build`
 (:data:`~softarm_fmu.kernel_build.FLAGS`; ``-ffp-contract=off``: no fused multiply-add, so the
@@ -53,6 +53,8 @@ _D = ctypes.POINTER(ctypes.c_double)
 _P = ctypes.c_void_p
 
 _status: dict[str, Any] = {}
+#: The numpy type of the kernels' C ``long`` indices.
+_LONG = np.int_ if ctypes.sizeof(ctypes.c_long) == 8 else np.int32
 
 
 def source_path() -> Path:
@@ -164,17 +166,13 @@ def closest(fn: Any, bx: np.ndarray, by: np.ndarray, kappa: np.ndarray, phi: np.
     M = len(obstacles)
     cfg = [np.ascontiguousarray(a, dtype=float) for a in (bx, by, kappa, phi, l)]
     v, s = np.empty(M), np.empty(M)
-    k = np.empty(M, dtype=np.int_ if ctypes.sizeof(ctypes.c_long) == 8 else np.int32)
+    k = np.empty(M, dtype=_LONG)
     rc = fn(len(cfg[0]), *(address(a) for a in cfg), M, address(kind), address(par), float(r),
             float(upper), int(hint), int(n_samples), int(n_coarse), int(n_brackets), float(tol), float(margin),
             address(v), address(k), address(s))
     if rc != 0:
         raise MemoryError(f"the tube kernel could not allocate its work arrays for {len(cfg[0])} x {M} configurations")
     return v, k.astype(np.intp), s
-
-
-#: The C long array type of the kernels' indices.
-_LONG = np.int_ if ctypes.sizeof(ctypes.c_long) == 8 else np.int32
 
 
 def recording(q: np.ndarray, kappa: np.ndarray, l: np.ndarray, phi: np.ndarray | None, body: np.ndarray | None,
