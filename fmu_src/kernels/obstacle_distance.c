@@ -59,32 +59,14 @@ int softarm_row_min(long rows, long len, const double *a, double *out) {
  * 1e-16 (1 + |coordinates|) / distance, so by at most about 1e-12. */
 static int outward(int kind, const double *p, double X, double Y, double Z, double g[3]) {
     double far = 1e-4 * (1.0 + fabs(X) + fabs(Y) + fabs(Z) + fabs(p[0]) + fabs(p[1]) + fabs(p[2]));
-    double ex, ey, ez;
-    if (kind == OD_SPHERE) {
-        ex = X - p[0];
-        ey = Y - p[1];
-        ez = Z - p[2];
-        if (!(norm3(ex, ey, ez) - p[3] >= far))
-            return 0;
-    } else if (kind == OD_RECT) {
-        double dx = X - p[0], dy = Y - p[1], dz = Z - p[2];
-        double a = vmin(vmax(dx * p[3] + dy * p[4] + dz * p[5], -p[12]), p[12]);
-        double b = vmin(vmax(dx * p[6] + dy * p[7] + dz * p[8], -p[13]), p[13]);
-        ex = dx - a * p[3] - b * p[6];
-        ey = dy - a * p[4] - b * p[7];
-        ez = dz - a * p[5] - b * p[8];
-    } else {
-        double dx = X - p[0], dy = Y - p[1], dz = Z - p[2];
-        ex = (dx > 0.0 ? 1.0 : -1.0) * vmax(fabs(dx) - p[3], 0.0);
-        ey = (dy > 0.0 ? 1.0 : -1.0) * vmax(fabs(dy) - p[4], 0.0);
-        ez = (dz > 0.0 ? 1.0 : -1.0) * vmax(fabs(dz) - p[5], 0.0);
-    }
-    double n = norm3(ex, ey, ez);
-    if (!(n >= far) || !isfinite(n))
+    double e[3];
+    closest_offset(kind, p, X, Y, Z, e);
+    double n = norm3(e[0], e[1], e[2]);
+    if (!((kind == OD_SPHERE ? n - p[3] : n) >= far) || !isfinite(n))
         return 0;
-    g[0] = ex / n;
-    g[1] = ey / n;
-    g[2] = ez / n;
+    g[0] = e[0] / n;
+    g[1] = e[1] / n;
+    g[2] = e[2] / n;
     return 1;
 }
 

@@ -1,8 +1,9 @@
 /* obstacle_geometry.h -- the numpy obstacle geometry of softarm_fmu/world/obstacles.py, repeated in C.
  *
- * Shared by the compiled kernels (obstacle_distance.c, env_sampler.c): the signed distance of a
- * point to a Sphere, a Rectangle or a Box (their .signed_distance) and the exact distance of a
- * segment to one (Obstacle.segment_distance over segment_candidates), operation for operation
+ * Shared by the compiled kernels (obstacle_distance.c, env_sampler.c, tube_closest.c): the signed
+ * distance of a point to a Sphere, a Rectangle or a Box (their .signed_distance), the offset from
+ * its closest point, and the exact distance of a segment to one (Obstacle.segment_distance over
+ * segment_candidates), operation for operation
  * in numpy's order, so every value is numpy's bit for bit (compiled without fused
  * multiply-add; np.maximum/np.minimum as `a >= b ? a : b` and `a <= b ? a : b`, their values
  * on numbers).  Static inline functions only: no state.
@@ -39,6 +40,33 @@ static inline double sd(int kind, const double *p, double X, double Y, double Z)
     double outside = norm3(vmax(dx, 0.0), vmax(dy, 0.0), vmax(dz, 0.0));
     double inside = vmin(vmax(vmax(dx, dy), dz), 0.0);
     return outside + inside;
+}
+
+/* The offset of (X, Y, Z) from the obstacle's closest point, into e (a sphere's: from its centre):
+ * a rectangle's from the point of the plate its in-plane coordinates clamp to, a box's per axis by
+ * the sign of the offset from the centre (0 at 0, np.sign) times its excess over the half size.
+ * Its norm is the distance outside the obstacle, its direction the distance's gradient there (the
+ * tube kernel's end proof, the path segments' convexity bound).  A NaN stays a NaN. */
+static inline void closest_offset(int kind, const double *p, double X, double Y, double Z, double e[3]) {
+    double dx = X - p[0], dy = Y - p[1], dz = Z - p[2];
+    if (kind == OD_SPHERE) {
+        e[0] = dx;
+        e[1] = dy;
+        e[2] = dz;
+    } else if (kind == OD_RECT) {
+        double a = dx * p[3] + dy * p[4] + dz * p[5], b = dx * p[6] + dy * p[7] + dz * p[8];
+        a = a < -p[12] ? -p[12] : (a > p[12] ? p[12] : a);
+        b = b < -p[13] ? -p[13] : (b > p[13] ? p[13] : b);
+        e[0] = dx - a * p[3] - b * p[6];
+        e[1] = dy - a * p[4] - b * p[7];
+        e[2] = dz - a * p[5] - b * p[8];
+    } else {
+        const double d[3] = {dx, dy, dz};
+        for (int i = 0; i < 3; ++i) {
+            double w = fabs(d[i]) - p[3 + i];
+            e[i] = (d[i] > 0.0 ? 1.0 : (d[i] < 0.0 ? -1.0 : 0.0)) * (w < 0.0 ? 0.0 : w);
+        }
+    }
 }
 
 /* The obstacle's frame of segment_candidates: centre, axes (rows), half sizes, solid. */

@@ -19,6 +19,8 @@
 #include <math.h>
 #include <stdlib.h>
 
+#include "obstacle_geometry.h"
+
 #define TC_RECT 1
 #define TC_BOX 2
 /* doubles per obstacle in `par`: rectangle c[3] u[3] v[3] n[3] ha hb; box c[3] h[3] */
@@ -66,7 +68,7 @@ static void arc_xyz(const config *c, double s, double *X, double *Y, double *Z) 
     *Y = c->by + r * c->sphi;
 }
 
-static double sd(const obstacle *o, double X, double Y, double Z) {
+static double tc_sd(const obstacle *o, double X, double Y, double Z) {
     const double *p = o->p;
     double dx = X - p[0], dy = Y - p[1], dz = Z - p[2];
     if (o->kind == TC_RECT) {
@@ -86,31 +88,18 @@ static double sd(const obstacle *o, double X, double Y, double Z) {
 static double sd_at(const obstacle *o, const config *c, double s) {
     double X, Y, Z;
     arc_xyz(c, s, &X, &Y, &Z);
-    return sd(o, X, Y, Z);
+    return tc_sd(o, X, Y, Z);
 }
-
-static double sgn(double x) { return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0); }
 
 /* grad sd where sd > 0 (the unit vector from the closest point), NaN elsewhere */
 static void grad(const obstacle *o, double X, double Y, double Z, double *gx, double *gy, double *gz) {
-    const double *p = o->p;
-    double dx = X - p[0], dy = Y - p[1], dz = Z - p[2], ex, ey, ez;
-    if (o->kind == TC_RECT) {
-        double a = dmin(dmax(dx * p[3] + dy * p[4] + dz * p[5], -p[12]), p[12]);
-        double b = dmin(dmax(dx * p[6] + dy * p[7] + dz * p[8], -p[13]), p[13]);
-        ex = dx - a * p[3] - b * p[6];
-        ey = dy - a * p[4] - b * p[7];
-        ez = dz - a * p[5] - b * p[8];
-    } else {
-        ex = sgn(dx) * dmax(fabs(dx) - p[3], 0.0);
-        ey = sgn(dy) * dmax(fabs(dy) - p[4], 0.0);
-        ez = sgn(dz) * dmax(fabs(dz) - p[5], 0.0);
-    }
-    double n = sqrt(ex * ex + ey * ey + ez * ez);
+    double e[3];
+    closest_offset(o->kind, o->p, X, Y, Z, e); /* TC_RECT, TC_BOX are OD_RECT, OD_BOX */
+    double n = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
     double k = n > 0.0 ? 1.0 / n : NAN;
-    *gx = ex * k;
-    *gy = ey * k;
-    *gz = ez * k;
+    *gx = e[0] * k;
+    *gy = e[1] * k;
+    *gz = e[2] * k;
 }
 
 /* 1 if the bracket of width h at the arc end s (0 where at_start, else l) has its minimum there */
@@ -130,7 +119,7 @@ static int end_is_minimum(const obstacle *o, const config *c, double s, double h
     return (into >= 0.0) && (into + gn * tn >= 0.0) && (half < 1.5) && isfinite(gt);
 }
 
-/* n samples f[j] = sd(p(l j / (n - 1))); returns their 1-Lipschitz lower bound over the arc */
+/* n samples f[j] = tc_sd(p(l j / (n - 1))); returns their 1-Lipschitz lower bound over the arc */
 static double sample(const obstacle *o, const config *c, int n, double *f, double *h_out) {
     double h = c->l / (double)(n - 1);
     double lb = INFINITY;
@@ -225,7 +214,7 @@ static double rotated_bound(const obstacle *o, const config *c, int n, const dou
     double kappa = c->kappa < KAPPA_TINY ? 0.0 : c->kappa;
     for (int j = 0; j < n; j++) {
         const double *q = pts + 6 * j;
-        f[j] = sd(o, q[0], q[1], q[2]);
+        f[j] = tc_sd(o, q[0], q[1], q[2]);
         *upper = dmin(*upper, f[j] + slack);
         double a = f[j] > 0.0 ? slope(o, q, f[j], q + 3) : NAN;
         if (j > 0) lb = dmin(lb, piece_bound(f[j - 1], a_prev, f[j], a, h, kappa));

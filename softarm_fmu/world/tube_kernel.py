@@ -66,7 +66,8 @@ def source_path() -> Path:
 def library() -> Any:
     """The loaded kernel (built if needed), or ``None`` if it cannot be had here (see :func:`status`)."""
     lib, _status["reason"] = load(NAME, ("softarm_tube_closest", "softarm_tube_bounds", "softarm_tube_drift",
-                                         "softarm_tube_recording"))
+                                         "softarm_tube_recording"),
+                                  include_dirs=[kernel_source(NAME).parent])  # obstacle_geometry.h
     if lib is None:
         return None
     fn = lib.softarm_tube_closest
