@@ -118,8 +118,7 @@ def chunk_size(n_runs: int, n_workers: int, granule: int = 1) -> int:
     :mod:`~softarm_fmu.studies.procpool`, which hands a process its next chunk before it asks,
     0.02-0.05 s with 24.  On Dask, where the scheduler and each worker's communication thread
     take their share: 44 % of the serial steps/s per worker with one run a task.  At most 25
-    runs keeps the last chunks short, so that no worker waits long for the others at the end,
-    and a worker's death costs little to run again.
+    runs keeps a worker's death cheap to run again; :func:`chunk_bounds` shortens the last chunks.
     """
     g = max(1, int(granule))
     return max(g, min(MAX_CHUNK, n_runs // (8 * max(1, n_workers))) // g * g)
